@@ -1,0 +1,31 @@
+# ucag-jax: every target uses the project's own virtual environment (.venv).
+PY_BOOT ?= python3
+VENV    := .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+
+.PHONY: setup test test-slow bench clean
+
+$(STAMP): pyproject.toml
+	$(PY_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+## setup: create .venv and install the package (editable) with its dev extra
+setup: $(STAMP)
+
+## test: the unit suite (sets up first if needed; slow checks excluded)
+test: $(STAMP)
+	JAX_PLATFORMS=cpu $(PY) -m pytest -q
+
+## test-slow: only the checks marked slow
+test-slow: $(STAMP)
+	JAX_PLATFORMS=cpu $(PY) -m pytest -q -m slow
+
+## bench: the benchmarks under experiments/ (print tables)
+bench: $(STAMP)
+	$(PY) experiments/bench_geometry.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis
