@@ -198,13 +198,18 @@ def chain_q(geom: RobotGeometry, state_80: jax.Array) -> jax.Array:
 
 
 def gripper_openness(geom: RobotGeometry, state_80: jax.Array) -> jax.Array:
-  """γ ``(2,)`` in [0, 1] per manipulator: mean normalised hand-joint opening."""
+  """γ ``(2,)`` in [0, 1] per manipulator: mean normalised hand-joint opening.
+
+  ``state_80`` is ``(80,)``; a manipulator without hand joints gets 0.
+  """
   span = geom.hand_open - geom.hand_closed
   safe_span = jnp.where(jnp.abs(span) > 1e-12, span, 1.0)
   frac = jnp.clip((state_80 - geom.hand_closed) / safe_span, 0.0, 1.0)
-  frac = jnp.where(jnp.abs(span) > 1e-12, frac, 0.0)
-  n = jnp.sum(geom.hand_slot, axis=-1)
-  return jnp.sum(jnp.where(geom.hand_slot, frac, 0.0), axis=-1) / jnp.maximum(n, 1)
+  # Joints whose open and closed values coincide (a fixed thumb posture) say
+  # nothing about openness and are left out of the mean.
+  counts = geom.hand_slot & (jnp.abs(span) > 1e-12)
+  n = jnp.sum(counts, axis=-1)
+  return jnp.sum(jnp.where(counts, frac, 0.0), axis=-1) / jnp.maximum(n, 1)
 
 
 @_pytree.dataclass

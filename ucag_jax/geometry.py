@@ -192,6 +192,7 @@ def matrix_from_rot6d(r6: jax.Array) -> jax.Array:
   e1 = normalize(a)
   e1 = jnp.where(safe_norm(e1) > 0.5, e1, jnp.array([1.0, 0.0, 0.0], r6.dtype))
   b = b - jnp.dot(e1, b) * e1
+  b = b - jnp.dot(e1, b) * e1  # second pass: orthogonal to rounding even for near-parallel input
   fallback = normalize(jnp.cross(e1, jnp.where(jnp.abs(e1[0]) < 0.9, jnp.array([1.0, 0, 0], r6.dtype),
                                                 jnp.array([0.0, 1.0, 0], r6.dtype))))
   e2 = normalize(b)
