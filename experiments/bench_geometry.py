@@ -73,23 +73,24 @@ def main():
   batches = [b for b in (1, 16, 256, 4096, 65536, 1048576) if b <= args.max_batch]
   geoms = {n: A.robot_geometry(n) for n in ROBOTS}
   rows = []
-  fkj = jax.jit(jax.vmap(K.fk_and_jacobian, in_axes=(None, 0)))
   c_rates = {n: _c_rate(n) for n in ROBOTS}
   print("\n## FK + Jacobian of all anchor sites (evaluations/s)\n")
   print("| embodiment | J | sites | " + " | ".join(f"B={b}" for b in batches) + " | MuJoCo C | best ratio |")
   print("|---|---|---|" + "---|" * len(batches) + "---|---|")
   for n in ROBOTS:
-    chain = jax.tree_util.tree_map(lambda x: jnp.asarray(x), geoms[n].chain)
+    chain = geoms[n].chain  # numpy, closed over: static topology (the usual use)
+    f = jax.jit(jax.vmap(lambda q, c=chain: K.fk_and_jacobian(c, q)))
     rates = []
     for b in batches:
       q = jax.random.uniform(jax.random.PRNGKey(b), (b, chain.nq), minval=-1.0, maxval=1.0)
-      rates.append(b / _time(fkj, chain, q))
+      rates.append(b / _time(f, q))
     best = max(rates)
     rows.append({"embodiment": n, "rates": dict(zip(batches, rates)), "c_rate": c_rates[n]})
     print(f"| {n} | {chain.nq} | {chain.num_sites} | " + " | ".join(f"{r:,.0f}" for r in rates)
           + f" | {c_rates[n]:,.0f} | {best / c_rates[n]:,.1f}x |")
 
-  # All five stacked: one vmapped call over (embodiment, batch).
+  # All five stacked: one vmapped call over (embodiment, batch); the chains
+  # are data here (traced), so the tree walk is a fori_loop.
   stacked = jax.tree_util.tree_map(jnp.asarray, A.stack_geometries([geoms[n] for n in ROBOTS]).chain)
   E, nq = len(ROBOTS), stacked.q_valid.shape[-1]
   fk_st = jax.jit(jax.vmap(jax.vmap(K.fk_and_jacobian, in_axes=(None, 0)), in_axes=(0, 0)))

@@ -244,9 +244,20 @@ def node_poses(chain: Chain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
   if q.ndim != 1 or q.shape[0] != chain.nq:
     raise ValueError(f"q must have shape ({chain.nq},) for this chain, got {tuple(q.shape)}; "
                      "vmap over batch/embodiment axes")
+  # A chain held as numpy (closed over, not traced) has a static topology: the
+  # tree walk then unrolls with constant parent indices and XLA fuses it into
+  # one kernel. A traced chain (stacked and vmapped) takes the fori_loop below.
+  static_parent = chain.parent if isinstance(chain.parent, np.ndarray) else None
   chain = jax.tree_util.tree_map(jnp.asarray, chain)
   R_loc, p_loc = _node_transforms(chain, q)
   n = chain.num_nodes
+  if static_parent is not None:
+    Rs, ps = [jnp.eye(3, dtype=R_loc.dtype)], [jnp.zeros(3, R_loc.dtype)]
+    for i in range(1, n):
+      par = int(static_parent[i])
+      Rs.append(Rs[par] @ R_loc[i])
+      ps.append(Rs[par] @ p_loc[i] + ps[par])
+    return jnp.stack(Rs), jnp.stack(ps)
 
   def body(i, carry):
     R_w, p_w = carry

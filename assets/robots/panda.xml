@@ -56,43 +56,43 @@
       <geom name="link0_box" type="box" pos="-0.05 0 0.04" size="0.11 0.08 0.04" class="panda_grey" mass="2.0"/>
       <geom name="link0_col" type="capsule" fromto="0 0 0.08 0 0 0.15" size="0.06" mass="0.6"/>
       <body name="link1" pos="0 0 0.333" gravcomp="1">
-        <joint name="joint1" range="-2.8973 2.8973" damping="60"/>
+        <joint name="joint1" range="-2.8973 2.8973" damping="40"/>
         <geom name="link1_geom" type="capsule" fromto="0 0 -0.17 0 0 0" size="0.06" mass="4.97"/>
         <body name="link2" quat="1 -1 0 0" gravcomp="1">
-          <joint name="joint2" range="-1.7628 1.7628" damping="60"/>
+          <joint name="joint2" range="-1.7628 1.7628" damping="40"/>
           <geom name="link2_geom" type="capsule" fromto="0 0 0 0 -0.18 0" size="0.06" mass="0.65"/>
           <body name="link3" pos="0 -0.316 0" quat="1 1 0 0" gravcomp="1">
-            <joint name="joint3" range="-2.8973 2.8973" damping="40"/>
+            <joint name="joint3" range="-2.8973 2.8973" damping="30"/>
             <geom name="link3_geom" type="capsule" fromto="0 0 -0.13 0 0 0" size="0.055" mass="2.5"/>
             <geom name="link3_elbow" type="capsule" fromto="0 0 0 0.0825 0 0" size="0.05" class="panda_black" mass="0.73"/>
             <body name="link4" pos="0.0825 0 0" quat="1 1 0 0" gravcomp="1">
-              <joint name="joint4" range="-3.0718 -0.0698" damping="40"/>
+              <joint name="joint4" range="-3.0718 -0.0698" damping="30"/>
               <geom name="link4_geom" type="capsule" fromto="0 0 0 -0.0825 0.09 0" size="0.05" mass="3.59"/>
               <body name="link5" pos="-0.0825 0.384 0" quat="1 -1 0 0" gravcomp="1">
-                <joint name="joint5" range="-2.8973 2.8973" damping="10"/>
+                <joint name="joint5" range="-2.8973 2.8973" damping="7"/>
                 <geom name="link5_forearm" type="capsule" fromto="0 0 -0.29 0 0 -0.05" size="0.045" mass="1.0"/>
                 <geom name="link5_wrist" type="capsule" fromto="0 0 -0.05 0 0 0" size="0.05" class="panda_grey" mass="0.23"/>
                 <body name="link6" quat="1 1 0 0" gravcomp="1">
-                  <joint name="joint6" range="-0.0175 3.7525" damping="10"/>
+                  <joint name="joint6" range="-0.0175 3.7525" damping="7"/>
                   <geom name="link6_geom" type="capsule" fromto="0 0 0 0.088 0 0" size="0.045" mass="1.67"/>
                   <body name="link7" pos="0.088 0 0" quat="1 1 0 0" gravcomp="1">
-                    <joint name="joint7" range="-2.8973 2.8973" damping="10"/>
+                    <joint name="joint7" range="-2.8973 2.8973" damping="7"/>
                     <geom name="link7_geom" type="capsule" fromto="0 0 -0.03 0 0 0.09" size="0.04" class="panda_black" mass="0.74"/>
                     <body name="hand" pos="0 0 0.107" quat="0.9238795 0 0 -0.3826834" gravcomp="1">
                       <site name="p0" pos="0 0 0" xyaxes="0 1 0 -1 0 0"/>
                       <site name="p1" pos="0 0 0.1034" xyaxes="0 1 0 -1 0 0" rgba="0 1 0 1"/>
                       <geom name="hand_body" type="box" pos="0 0 0.03" size="0.025 0.1 0.028" mass="0.68"/>
-                      <geom name="hand_camera_mount" type="box" pos="0.045 0 0.035" size="0.012 0.02 0.012" class="panda_black" mass="0.05"/>
-                      <camera name="wrist_cam" pos="0.058 0 0.04" xyaxes="0 1 0 0.946 0 0.325" fovy="70"/>
+                      <geom name="hand_camera_mount" type="box" pos="0.045 0 0.025" size="0.012 0.02 0.012" class="panda_black" mass="0.05"/>
+                      <camera name="wrist_cam" pos="0.05 0 0.045" xyaxes="0 1 0 0.946 0 0.325" fovy="70"/>
                       <body name="left_finger" pos="0 0 0.0584" gravcomp="1">
                         <joint name="finger_joint1" class="finger"/>
-                        <geom name="left_finger_geom" type="box" pos="0 0.009 0.022" size="0.0095 0.009 0.022" class="panda_black" mass="0.012"/>
-                        <geom name="left_pad" class="pad" pos="0 0.0076 0.0365" size="0.0088 0.0076 0.0085" mass="0.003"/>
+                        <geom name="left_finger_geom" type="box" pos="0 0.012 0.027" size="0.0095 0.006 0.027" class="panda_black" mass="0.012"/>
+                        <geom name="left_pad" class="pad" pos="0 0.0076 0.045" size="0.0088 0.0076 0.009" mass="0.003"/>
                       </body>
                       <body name="right_finger" pos="0 0 0.0584" quat="0 0 0 1" gravcomp="1">
                         <joint name="finger_joint2" class="finger"/>
-                        <geom name="right_finger_geom" type="box" pos="0 0.009 0.022" size="0.0095 0.009 0.022" class="panda_black" mass="0.012"/>
-                        <geom name="right_pad" class="pad" pos="0 0.0076 0.0365" size="0.0088 0.0076 0.0085" mass="0.003"/>
+                        <geom name="right_finger_geom" type="box" pos="0 0.012 0.027" size="0.0095 0.006 0.027" class="panda_black" mass="0.012"/>
+                        <geom name="right_pad" class="pad" pos="0 0.0076 0.045" size="0.0088 0.0076 0.009" mass="0.003"/>
                       </body>
                     </body>
                   </body>
@@ -118,6 +118,6 @@
     <position name="joint5" joint="joint5" class="panda" kp="300" ctrlrange="-2.8973 2.8973" forcerange="-12 12"/>
     <position name="joint6" joint="joint6" class="panda" kp="300" ctrlrange="-0.0175 3.7525" forcerange="-12 12"/>
     <position name="joint7" joint="joint7" class="panda" kp="300" ctrlrange="-2.8973 2.8973" forcerange="-12 12"/>
-    <position name="finger" joint="finger_joint1" class="panda" kp="1000" ctrlrange="0 0.04" forcerange="-70 70"/>
+    <position name="finger_joint1" joint="finger_joint1" class="panda" kp="1000" ctrlrange="0 0.04" forcerange="-70 70"/>
   </actuator>
 </mujoco>
