@@ -1,0 +1,406 @@
+"""Tabletop environments with one API over two physics backends.
+
+``Env(embodiment, task)`` wraps a scene (:mod:`ucag_jax.sim.scenes`) and a task
+(:mod:`ucag_jax.sim.tasks`):
+
+* ``reset(keys (B, 2)) -> EnvState`` — a batch of episodes, layouts sampled
+  by the task, robot at its home pose;
+* ``step(state, command_80 (B, 80), mask_80 (B, 80)) -> EnvState`` — one
+  control step at ``CONTROL_HZ`` (20 Hz): active slots become position
+  targets of their actuators (inactive slots keep the previous target), then
+  ``N_SUBSTEPS`` physics steps;
+* ``observe(state) -> Obs`` — K rendered views with view masks, proprio in the
+  80-d layout, ``T_base_cam`` and intrinsics per camera, the anchor Jacobian
+  and the anchors.
+
+Backends. ``"mjx"``: MuJoCo XLA — ``reset_one`` / ``step_one`` are pure single-
+environment functions (jit, vmap, ``lax.scan``); ``reset``/``step`` are their
+jitted vmaps. This is the engine on a GPU. ``"c"``: C MuJoCo through
+``mujoco.rollout`` (threaded over environments) — the engine on a CPU, where
+MJX's JAX implementation is orders of magnitude slower. Both read the same
+MJCF, task code and renderer (which takes geom poses). The default is chosen
+from the JAX default device (GPU/TPU → mjx, CPU → c), can be forced with
+``backend=`` or ``UCAG_SIM_BACKEND``, and is always reported
+(``Env.backend``, and in ``repr``).
+
+Shapes: B environments, K views, S image side, nq/nv/nu model sizes.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from ucag_jax import _pytree
+from ucag_jax import anchors as anchors_lib
+from ucag_jax import geometry
+from ucag_jax import layout
+from ucag_jax import translation
+from ucag_jax.sim import render
+from ucag_jax.sim import scenes as scenes_lib
+
+BACKENDS = ("mjx", "c")
+CONTROL_HZ = scenes_lib.CONTROL_HZ
+N_SUBSTEPS = scenes_lib.N_SUBSTEPS
+_CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
+                 | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def default_backend() -> str:
+  """``UCAG_SIM_BACKEND`` if set, else ``"mjx"`` on GPU/TPU and ``"c"`` on CPU."""
+  forced = os.environ.get("UCAG_SIM_BACKEND")
+  if forced:
+    if forced not in BACKENDS:
+      raise ValueError(f"UCAG_SIM_BACKEND={forced!r}; expected one of {BACKENDS}")
+    return forced
+  return "mjx" if jax.default_backend() in ("gpu", "cuda", "rocm", "tpu") else "c"
+
+
+@_pytree.dataclass
+class EnvState:
+  """One environment's state (a leading B axis when batched).
+
+  Attributes:
+    physics: MJX: an ``mjx.Data``; C: the ``mjSTATE_FULLPHYSICS`` vector
+      ``(nstate,)`` float64.
+    qpos: ``(nq,)`` joint positions after the last step.
+    ctrl: ``(nu,)`` actuator targets in force.
+    task: the task's parameters pytree (layout, choices).
+    cam_path: ``(10,)`` parameters of the moving camera's path (zeros if none).
+    step: ``()`` int32 control steps taken.
+    success: ``()`` bool, the task's success check now.
+    ever_success: ``()`` bool, success at any step so far.
+  """
+
+  physics: Any
+  qpos: jax.Array
+  ctrl: jax.Array
+  task: Any
+  cam_path: jax.Array
+  step: jax.Array
+  success: jax.Array
+  ever_success: jax.Array
+
+
+@_pytree.dataclass
+class Obs:
+  """What a policy sees (and the labels the data pipeline stores).
+
+  Attributes:
+    rgb: ``(K, S, S, 3)`` uint8; depth_m: ``(K, S, S)`` float32.
+    view_mask: ``(K,)`` bool.
+    proprio: ``(80,)`` joint positions in the command layout; proprio_mask ``(80,)``.
+    T_world_cam, T_base_cam: ``(K, 4, 4)`` OpenCV-convention camera poses.
+    K: ``(K, 3, 3)`` intrinsics at image side S.
+    J: ``(2, 9, 80)`` anchor Jacobian in the base frame.
+    p0_world, p1_world: ``(2, 3)``; R_world ``(2, 3, 3)``; gripper ``(2,)``.
+  """
+
+  rgb: jax.Array
+  depth_m: jax.Array
+  view_mask: jax.Array
+  proprio: jax.Array
+  proprio_mask: jax.Array
+  T_world_cam: jax.Array
+  T_base_cam: jax.Array
+  K: jax.Array
+  J: jax.Array
+  p0_world: jax.Array
+  p1_world: jax.Array
+  R_world: jax.Array
+  gripper: jax.Array
+
+
+def ego_camera_pose(path: jax.Array, t_s: jax.Array, centre: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """A smooth random egocentric camera path (head-mounted, looking at the table).
+
+  Args:
+    path: ``(10,)`` amplitudes ``[0:3]`` (m), angular rates ``[3:6]`` (rad/s),
+      phases ``[6:9]`` (rad), gaze offset ``[9]`` (m).
+    t_s: time (s).
+    centre: ``(3,)`` nominal eye position (m).
+
+  Returns:
+    ``pos (3,)`` and MuJoCo-convention body ``quat_wxyz (4,)`` (camera looks
+    along the body's -z, y up).
+  """
+  eye = centre + path[0:3] * jnp.sin(path[3:6] * t_s + path[6:9])
+  target = jnp.array([0.0, 0.0, scenes_lib.TABLE_TOP_Z]) + path[9] * jnp.sin(0.7 * t_s + path[6:9])
+  T_cv = geometry.look_at(eye, target)
+  R_mj = T_cv[:3, :3] @ jnp.diag(jnp.array([1.0, -1.0, -1.0], T_cv.dtype))
+  return eye, geometry.matrix_to_quat(R_mj)
+
+
+class Env:
+  """A batch of tabletop episodes of one task on one embodiment.
+
+  Args:
+    embodiment: registry name (its scene comes from :func:`scenes.get_scene`).
+    task: a task object with ``sample(key, scene)`` and
+      ``success(static, params, qpos)`` (see :mod:`ucag_jax.sim.tasks`).
+    backend: ``"mjx"`` or ``"c"``; default :func:`default_backend`.
+    image_size: square image side S of the views.
+    render_config: a :class:`render.RenderConfig` (lights, shadows, ...).
+  """
+
+  def __init__(self, embodiment: str, task, backend: str | None = None, image_size: int = 64,
+               render_config: render.RenderConfig | None = None, nthread: int | None = None):
+    self.backend = backend or default_backend()
+    if self.backend not in BACKENDS:
+      raise ValueError(f"unknown backend {self.backend!r}; expected one of {BACKENDS}")
+    self.scene = scenes_lib.get_scene(embodiment)
+    self.task = task
+    self.model = self.scene.model
+    self.static = self.scene.static
+    self.robot = self.scene.robot_geometry()
+    self.image_size = int(image_size)
+    self.render_config = render_config or render.RenderConfig(size=self.image_size)
+    if self.render_config.size != self.image_size:
+      self.render_config = self.render_config.replace(size=self.image_size)
+    self.render_model = render.RenderModel.from_mujoco(self.model)
+    self.camera_ids = np.array(self.scene.camera_ids, np.int32)
+    self._mocap = self.scene.mocap_id
+    m = self.model
+    # Command slot -> actuator (position actuators on the slot's joint).
+    slot_act = np.zeros(layout.COMMAND_DIM, np.int32)
+    has_act = np.zeros(layout.COMMAND_DIM, bool)
+    joint_act = {int(m.actuator_trnid[a, 0]): a for a in range(m.nu)
+                 if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)}
+    for slot, jname in self.scene_command_joints().items():
+      jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, jname)
+      if jid in joint_act:
+        slot_act[slot], has_act[slot] = joint_act[jid], True
+    self.slot_act, self.slot_has_act = slot_act, has_act
+    self._slot_onehot = np.zeros((layout.COMMAND_DIM, m.nu))
+    self._slot_onehot[np.flatnonzero(has_act), slot_act[has_act]] = 1.0
+    self.ctrl_lo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
+    self.ctrl_hi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
+    if self.backend == "mjx":
+      from mujoco import mjx
+      self._mjx = mjx
+      self.mjx_model = mjx.put_model(m)
+      self.reset = jax.jit(jax.vmap(self.reset_one))
+      self.step = jax.jit(jax.vmap(self.step_one))
+    else:
+      n = nthread or os.cpu_count() or 1
+      self._datas = [mujoco.MjData(m) for _ in range(n)]
+      self._scratch = mujoco.MjData(m)
+      self.nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
+    self._observe = jax.jit(jax.vmap(self._observe_from_poses))
+    self._success = jax.jit(jax.vmap(lambda params, qpos: self.task.success(self.static, params, qpos)))
+
+  def __repr__(self):
+    return (f"Env({self.scene.embodiment!r}, task={getattr(self.task, 'name', self.task)!r}, "
+            f"backend={self.backend!r}, control={CONTROL_HZ:g} Hz x {N_SUBSTEPS} substeps)")
+
+  def scene_command_joints(self) -> dict[int, str]:
+    """Command slot -> joint name inside the scene model."""
+    from ucag_jax import embodiments
+    emb = embodiments.get(self.scene.embodiment)
+    return {s: self.scene.robot_prefix + j for s, j in emb.command_joints().items()}
+
+  # ---- shared pieces (pure JAX, one environment) -------------------------------------------
+  def _targets(self, ctrl, command_80, mask_80):
+    """Write active slots into their actuators' targets; clip to ctrlrange."""
+    use = jnp.asarray(mask_80, bool) & self.slot_has_act
+    A = jnp.asarray(self._slot_onehot, jnp.asarray(ctrl).dtype)  # (80, nu)
+    used = (use.astype(A.dtype) @ A) > 0
+    new = jnp.where(used, jnp.where(use, command_80, 0.0).astype(A.dtype) @ A, ctrl)
+    return jnp.clip(new, self.ctrl_lo, self.ctrl_hi)
+
+  def _initial(self, key):
+    k_task, k_cam = jax.random.split(key)
+    params = self.task.sample(k_task, self.scene)
+    qpos = jnp.asarray(self.scene.home_qpos)
+    for i, a in enumerate(self.static.object_qpos_adr):
+      qpos = qpos.at[a:a + 7].set(params.obj_qpos[i])
+    u = jax.random.uniform(k_cam, (10,))
+    cam_path = jnp.concatenate([0.03 + 0.05 * u[0:3], 0.5 + 1.0 * u[3:6], 2 * jnp.pi * u[6:9],
+                                0.02 + 0.04 * u[9:10]])
+    cam_path = cam_path if self._mocap is not None else jnp.zeros(10)
+    return params, qpos, cam_path
+
+  def _mocap_at(self, cam_path, t_s, mocap_pos, mocap_quat):
+    if self._mocap is None:
+      return mocap_pos, mocap_quat
+    centre = jnp.asarray(self.model.body_pos[mujoco.mj_name2id(
+        self.model, mujoco.mjtObj.mjOBJ_BODY, self.scene.moving_camera_body)])
+    pos, quat = ego_camera_pose(cam_path, t_s, centre)
+    return mocap_pos.at[self._mocap].set(pos), mocap_quat.at[self._mocap].set(quat)
+
+  # ---- MJX backend ---------------------------------------------------------------------------
+  def reset_one(self, key) -> EnvState:
+    """MJX: one environment at its initial state (pure; vmap for batches)."""
+    mjx = self._mjx
+    params, qpos, cam_path = self._initial(key)
+    d = mjx.make_data(self.mjx_model)
+    mpos, mquat = self._mocap_at(cam_path, jnp.zeros(()), d.mocap_pos, d.mocap_quat)
+    d = d.replace(qpos=qpos, ctrl=jnp.asarray(self.scene.home_ctrl, d.ctrl.dtype),
+                  mocap_pos=mpos, mocap_quat=mquat)
+    d = mjx.forward(self.mjx_model, d)
+    ok = self.task.success(self.static, params, d.qpos)
+    return EnvState(physics=d, qpos=d.qpos, ctrl=d.ctrl, task=params, cam_path=cam_path,
+                    step=jnp.zeros((), jnp.int32), success=ok, ever_success=ok)
+
+  def step_one(self, state: EnvState, command_80: jax.Array, mask_80: jax.Array) -> EnvState:
+    """MJX: one control step of one environment (pure; vmap/scan it)."""
+    mjx = self._mjx
+    d = state.physics
+    ctrl = self._targets(state.ctrl, command_80, mask_80).astype(d.ctrl.dtype)
+    t_next = (state.step + 1).astype(d.time.dtype) / CONTROL_HZ
+    mpos, mquat = self._mocap_at(state.cam_path, t_next, d.mocap_pos, d.mocap_quat)
+    d = d.replace(ctrl=ctrl, mocap_pos=mpos, mocap_quat=mquat)
+    d = jax.lax.fori_loop(0, N_SUBSTEPS, lambda _, x: mjx.step(self.mjx_model, x), d)
+    ok = self.task.success(self.static, state.task, d.qpos)
+    return state.replace(physics=d, qpos=d.qpos, ctrl=ctrl, step=state.step + 1, success=ok,
+                         ever_success=state.ever_success | ok)
+
+  # ---- C backend ----------------------------------------------------------------------------
+  def _c_reset(self, keys) -> EnvState:
+    params, qpos, cam_path = jax.vmap(self._initial)(keys)
+    qpos, cam_path = np.asarray(qpos, np.float64), np.asarray(cam_path, np.float64)
+    B = qpos.shape[0]
+    d = self._scratch
+    phys = np.zeros((B, self.nstate))
+    ctrl = np.broadcast_to(self.scene.home_ctrl, (B, self.model.nu)).copy()
+    for b in range(B):
+      mujoco.mj_resetData(self.model, d)
+      d.qpos[:] = qpos[b]
+      d.ctrl[:] = ctrl[b]
+      mpos, mquat = self._mocap_at(jnp.asarray(cam_path[b]), jnp.zeros(()), jnp.asarray(d.mocap_pos),
+                                   jnp.asarray(d.mocap_quat))
+      d.mocap_pos[:], d.mocap_quat[:] = np.asarray(mpos), np.asarray(mquat)
+      mujoco.mj_forward(self.model, d)
+      mujoco.mj_getState(self.model, d, phys[b], _STATE_SPEC)
+      qpos[b] = d.qpos
+    ok = np.asarray(self._success(params, jnp.asarray(qpos)))
+    return EnvState(physics=phys, qpos=qpos, ctrl=ctrl, task=params, cam_path=cam_path,
+                    step=np.zeros(B, np.int32), success=ok, ever_success=ok.copy())
+
+  def _c_step(self, state: EnvState, command_80, mask_80) -> EnvState:
+    from mujoco import rollout
+    B = state.qpos.shape[0]
+    # Same rule as _targets, in float64 numpy (the C engine's precision).
+    use = np.asarray(mask_80, bool) & self.slot_has_act
+    used = (use.astype(float) @ self._slot_onehot) > 0
+    ctrl = np.where(used, np.where(use, np.asarray(command_80, np.float64), 0.0) @ self._slot_onehot,
+                    np.asarray(state.ctrl, np.float64))
+    ctrl = np.clip(ctrl, self.ctrl_lo, self.ctrl_hi)
+    m = self.model
+    mpos = np.zeros((B, m.nmocap, 3))
+    mquat = np.zeros((B, m.nmocap, 4))
+    for b in range(B):
+      d = self._scratch
+      mujoco.mj_setState(m, d, state.physics[b], _STATE_SPEC)
+      p, q = d.mocap_pos.copy(), d.mocap_quat.copy()
+      if self._mocap is not None:
+        p_j, q_j = self._mocap_at(jnp.asarray(state.cam_path[b]), jnp.asarray((state.step[b] + 1) / CONTROL_HZ),
+                                  jnp.asarray(p), jnp.asarray(q))
+        p, q = np.asarray(p_j), np.asarray(q_j)
+      mpos[b], mquat[b] = p, q
+    control = np.concatenate([ctrl, mpos.reshape(B, -1), mquat.reshape(B, -1)], axis=-1)
+    control = np.repeat(control[:, None], N_SUBSTEPS, axis=1)
+    out, _ = rollout.rollout(m, self._datas, state.physics, control, control_spec=_CTRL_SPEC,
+                             nstep=N_SUBSTEPS, persistent_pool=False)
+    phys = out[:, -1].copy()
+    qpos = np.zeros((B, m.nq))
+    for b in range(B):
+      mujoco.mj_setState(m, self._scratch, phys[b], _STATE_SPEC)
+      qpos[b] = self._scratch.qpos
+    ok = np.asarray(self._success(state.task, jnp.asarray(qpos)))
+    return state.replace(physics=phys, qpos=qpos, ctrl=ctrl, step=state.step + 1, success=ok,
+                         ever_success=np.asarray(state.ever_success) | ok)
+
+  # ---- batched API ------------------------------------------------------------------------
+  def reset_batch(self, keys) -> EnvState:
+    """``keys (B, 2)`` → batched :class:`EnvState` on this env's backend."""
+    return self.reset(keys) if self.backend == "mjx" else self._c_reset(keys)
+
+  def step_batch(self, state: EnvState, command_80, mask_80) -> EnvState:
+    """One control step of every environment: ``command_80, mask_80 (B, 80)``."""
+    for name, x in (("command_80", command_80), ("mask_80", mask_80)):
+      if np.shape(x)[-1:] != (layout.COMMAND_DIM,):
+        raise ValueError(f"{name} must have shape (B, 80), got {np.shape(x)}")
+    return self.step(state, command_80, mask_80) if self.backend == "mjx" else self._c_step(
+        state, command_80, mask_80)
+
+  # ---- observations ------------------------------------------------------------------------
+  def poses(self, state: EnvState):
+    """Geom and camera poses ``(B, G, 3), (B, G, 3, 3), (B, C, 3), (B, C, 3, 3)``."""
+    if self.backend == "mjx":
+      d = state.physics
+      return d.geom_xpos, d.geom_xmat, d.cam_xpos, d.cam_xmat
+    m, d = self.model, self._scratch
+    B = state.qpos.shape[0]
+    gx, gm = np.zeros((B, m.ngeom, 3)), np.zeros((B, m.ngeom, 3, 3))
+    cx, cm = np.zeros((B, m.ncam, 3)), np.zeros((B, m.ncam, 3, 3))
+    for b in range(B):
+      mujoco.mj_setState(m, d, state.physics[b], _STATE_SPEC)
+      mujoco.mj_kinematics(m, d)
+      mujoco.mj_camlight(m, d)
+      gx[b], gm[b] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
+      cx[b], cm[b] = d.cam_xpos, d.cam_xmat.reshape(-1, 3, 3)
+    return gx, gm, cx, cm
+
+  def _observe_from_poses(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat):
+    state80 = anchors_lib.state_from_qpos(self.robot, qpos)
+    anchors, T_world_base = anchors_lib.robot_anchors(self.robot, state80)
+    J = translation.anchor_jacobian(self.robot.chain, anchors_lib.chain_q(self.robot, state80), self.robot)
+    T_base_world = geometry.se3_inverse(T_world_base)
+    cams = jnp.asarray(self.camera_ids)
+    T_wc = jax.vmap(render.camera_pose)(cam_xpos[cams], cam_xmat[cams])
+    Ks = jax.vmap(lambda c: render.camera_intrinsics(self.render_model, c, self.image_size))(cams)
+    frames = jax.vmap(lambda T, K: render.render(self.render_model, self.render_config,
+                                                 geom_xpos.astype(jnp.float32), geom_xmat.astype(jnp.float32),
+                                                 T.astype(jnp.float32), K.astype(jnp.float32)))(T_wc, Ks)
+    return Obs(rgb=frames.rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(self.camera_ids), bool),
+               proprio=state80, proprio_mask=jnp.asarray(self.robot.command_mask),
+               T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
+               K=Ks, J=J, p0_world=anchors.p0, p1_world=anchors.p1, R_world=anchors.R,
+               gripper=anchors.gripper)
+
+  def observe(self, state: EnvState) -> Obs:
+    """Batched observations of every environment (renders the K views)."""
+    gx, gm, cx, cm = self.poses(state)
+    return self._observe(jnp.asarray(state.qpos), jnp.asarray(gx), jnp.asarray(gm), jnp.asarray(cx),
+                         jnp.asarray(cm))
+
+  def instruction(self, state: EnvState, b: int = 0, paraphrase: int = 0, heldout: bool = False) -> str:
+    """The language instruction of environment ``b`` (host side)."""
+    params = jax.tree_util.tree_map(lambda x: np.asarray(x)[b], state.task)
+    return self.task.instruction(params, paraphrase, heldout=heldout)
+
+
+def rollout(env: Env, policy: Callable, state: EnvState, n_steps: int):
+  """Run ``n_steps`` control steps of every environment.
+
+  ``policy(state, t) -> (command_80 (B, 80), mask_80 (B, 80))`` is a pure JAX
+  function on the MJX backend (the loop is one ``lax.scan``, vmapped inside
+  ``step``) and any callable on the C backend (a Python loop over steps,
+  threaded over environments by ``mujoco.rollout``).
+
+  Returns:
+    ``(final_state, success (n_steps, B) bool)``.
+  """
+  if env.backend == "mjx":
+    step = jax.vmap(env.step_one)
+
+    def body(s, t):
+      cmd, mask = policy(s, t)
+      s = step(s, cmd, mask)
+      return s, s.success
+
+    return jax.lax.scan(body, state, jnp.arange(n_steps))
+  succ = []
+  for t in range(n_steps):
+    cmd, mask = policy(state, t)
+    state = env.step_batch(state, np.asarray(cmd), np.asarray(mask))
+    succ.append(np.asarray(state.success))
+  return state, np.stack(succ)
