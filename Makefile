@@ -23,9 +23,11 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	JAX_PLATFORMS=cpu $(PY) -m pytest -q -m slow
 
-## bench: the benchmarks under experiments/ (print tables)
+## bench: the benchmarks under experiments/ (each prints a table)
 bench: $(STAMP)
-	$(PY) experiments/bench_geometry.py
+	$(PY) experiments/bench_geometry.py --max-batch 65536
+	$(PY) experiments/bench_render.py
+	$(PY) experiments/bench_sim.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -30,12 +30,6 @@ class HoldTask:
     return "hold still"
 
 
-def _as_obj(params):
-  class P:  # attribute access for Env._initial
-    pass
-  return params
-
-
 @pytest.fixture(scope="module")
 def c_env():
   return envs.Env("panda", _Task(), backend="c", image_size=16)
@@ -71,7 +65,6 @@ def test_c_reset_step_observe(c_env):
   assert s.qpos.shape == (3, c_env.model.nq) and not np.any(s.success)
   cmd = np.zeros((3, 80))
   mask = np.broadcast_to(layout.command_mask("panda"), (3, 80))
-  home = np.asarray(c_env.robot.command_mask)
   cmd[:, :7] = s.qpos[:, [c_env.model.jnt_qposadr[c_env.model.joint(f"robot/joint{i}").id] for i in range(1, 8)]]
   cmd[:, 0] += 0.2  # turn the base joint
   for _ in range(20):
@@ -118,7 +111,6 @@ def test_mjx_and_c_agree():
   sc, sm = env_c.reset_batch(keys), env_m.reset_batch(keys)
   np.testing.assert_allclose(np.asarray(sm.qpos), sc.qpos, atol=1e-5)
   mask = np.broadcast_to(layout.command_mask("panda"), (1, 80))
-  base = np.asarray(env_c.robot.command_mask, float) * 0
   for t in range(10):
     cmd = np.zeros((1, 80))
     cmd[0, :7] = np.asarray(sc.ctrl)[0, env_c.slot_act[:7]] + 0.01 * np.sin(np.arange(7) + t)
@@ -129,3 +121,17 @@ def test_mjx_and_c_agree():
   objs = [env_c.scene.object_qpos_adr(n) for n in env_c.scene.objects]
   for a in objs:
     np.testing.assert_allclose(np.asarray(sm.qpos)[:, a:a + 3], sc.qpos[:, a:a + 3], atol=2e-3)
+
+
+def test_egocentric_camera_moves_smoothly():
+  env = envs.Env("human_hand", _Task(), backend="c", image_size=8)
+  s = env.reset_batch(jax.random.split(jax.random.PRNGKey(5), 2))
+  cam = env.scene.cameras.index("ego")
+  poses = []
+  for _ in range(4):
+    poses.append(np.asarray(env.observe(s).T_world_cam)[:, cam])
+    s = env.step_batch(s, np.zeros((2, 80)), np.zeros((2, 80), bool))
+  steps = [np.linalg.norm(poses[i + 1][:, :3, 3] - poses[i][:, :3, 3], axis=-1) for i in range(3)]
+  assert all(np.all(d > 1e-5) for d in steps)  # it moves every step ...
+  assert all(np.all(d < 0.02) for d in steps)  # ... smoothly (< 2 cm per 50 ms)
+  assert not np.allclose(poses[1][0], poses[1][1])  # paths differ per episode

@@ -193,6 +193,13 @@ class Env:
       self._datas = [mujoco.MjData(m) for _ in range(n)]
       self._scratch = mujoco.MjData(m)
       self.nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
+      mocap_bodies = np.flatnonzero(m.body_mocapid >= 0)
+      pos0 = np.zeros((m.nmocap, 3))
+      quat0 = np.zeros((m.nmocap, 4))
+      for bid in mocap_bodies:
+        pos0[m.body_mocapid[bid]], quat0[m.body_mocapid[bid]] = m.body_pos[bid], m.body_quat[bid]
+      self._mocap_batch = jax.jit(jax.vmap(
+          lambda path, t: self._mocap_at(path, t, jnp.asarray(pos0), jnp.asarray(quat0))))
     self._observe = jax.jit(jax.vmap(self._observe_from_poses))
     self._success = jax.jit(jax.vmap(lambda params, qpos: self.task.success(self.static, params, qpos)))
 
@@ -270,13 +277,14 @@ class Env:
     d = self._scratch
     phys = np.zeros((B, self.nstate))
     ctrl = np.broadcast_to(self.scene.home_ctrl, (B, self.model.nu)).copy()
+    if self.model.nmocap:
+      mpos, mquat = (np.asarray(x, np.float64) for x in self._mocap_batch(jnp.asarray(cam_path), jnp.zeros(B)))
     for b in range(B):
       mujoco.mj_resetData(self.model, d)
       d.qpos[:] = qpos[b]
       d.ctrl[:] = ctrl[b]
-      mpos, mquat = self._mocap_at(jnp.asarray(cam_path[b]), jnp.zeros(()), jnp.asarray(d.mocap_pos),
-                                   jnp.asarray(d.mocap_quat))
-      d.mocap_pos[:], d.mocap_quat[:] = np.asarray(mpos), np.asarray(mquat)
+      if self.model.nmocap:
+        d.mocap_pos[:], d.mocap_quat[:] = mpos[b], mquat[b]
       mujoco.mj_forward(self.model, d)
       mujoco.mj_getState(self.model, d, phys[b], _STATE_SPEC)
       qpos[b] = d.qpos
@@ -294,20 +302,15 @@ class Env:
                     np.asarray(state.ctrl, np.float64))
     ctrl = np.clip(ctrl, self.ctrl_lo, self.ctrl_hi)
     m = self.model
-    mpos = np.zeros((B, m.nmocap, 3))
-    mquat = np.zeros((B, m.nmocap, 4))
-    for b in range(B):
-      d = self._scratch
-      mujoco.mj_setState(m, d, state.physics[b], _STATE_SPEC)
-      p, q = d.mocap_pos.copy(), d.mocap_quat.copy()
-      if self._mocap is not None:
-        p_j, q_j = self._mocap_at(jnp.asarray(state.cam_path[b]), jnp.asarray((state.step[b] + 1) / CONTROL_HZ),
-                                  jnp.asarray(p), jnp.asarray(q))
-        p, q = np.asarray(p_j), np.asarray(q_j)
-      mpos[b], mquat[b] = p, q
-    control = np.concatenate([ctrl, mpos.reshape(B, -1), mquat.reshape(B, -1)], axis=-1)
+    control = ctrl
+    if m.nmocap:
+      t_next = (np.asarray(state.step) + 1) / CONTROL_HZ
+      mpos, mquat = self._mocap_batch(jnp.asarray(state.cam_path), jnp.asarray(t_next))
+      control = np.concatenate([ctrl, np.asarray(mpos, np.float64).reshape(B, -1),
+                                np.asarray(mquat, np.float64).reshape(B, -1)], axis=-1)
     control = np.repeat(control[:, None], N_SUBSTEPS, axis=1)
-    out, _ = rollout.rollout(m, self._datas, state.physics, control, control_spec=_CTRL_SPEC,
+    spec = _CTRL_SPEC if m.nmocap else int(mujoco.mjtState.mjSTATE_CTRL)
+    out, _ = rollout.rollout(m, self._datas, state.physics, control, control_spec=spec,
                              nstep=N_SUBSTEPS, persistent_pool=False)
     phys = out[:, -1].copy()
     qpos = np.zeros((B, m.nq))
@@ -341,8 +344,13 @@ class Env:
     B = state.qpos.shape[0]
     gx, gm = np.zeros((B, m.ngeom, 3)), np.zeros((B, m.ngeom, 3, 3))
     cx, cm = np.zeros((B, m.ncam, 3)), np.zeros((B, m.ncam, 3, 3))
+    if m.nmocap:  # mocap poses are not part of the physics state: recompute them
+      mpos, mquat = (np.asarray(x, np.float64) for x in self._mocap_batch(
+          jnp.asarray(state.cam_path), jnp.asarray(np.asarray(state.step) / CONTROL_HZ)))
     for b in range(B):
       mujoco.mj_setState(m, d, state.physics[b], _STATE_SPEC)
+      if m.nmocap:
+        d.mocap_pos[:], d.mocap_quat[:] = mpos[b], mquat[b]
       mujoco.mj_kinematics(m, d)
       mujoco.mj_camlight(m, d)
       gx[b], gm[b] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
