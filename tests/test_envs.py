@@ -97,7 +97,6 @@ def test_masked_slots_keep_their_targets(c_env):
     c_env.step_batch(s, np.zeros((1, 79)), np.zeros((1, 79), bool))
 
 
-@pytest.mark.slow
 def test_mjx_and_c_agree():
   """Parity: the same scene and command sequence on both backends.
 

@@ -251,7 +251,9 @@ class Env:
     mpos, mquat = self._mocap_at(cam_path, jnp.zeros(()), d.mocap_pos, d.mocap_quat)
     d = d.replace(qpos=qpos, ctrl=jnp.asarray(self.scene.home_ctrl, d.ctrl.dtype),
                   mocap_pos=mpos, mocap_quat=mquat)
-    d = mjx.forward(self.mjx_model, d)
+    # Poses only (geoms, cameras): step() runs the full forward pass itself, and
+    # compiling collision twice would double the start-up time.
+    d = mjx.camlight(self.mjx_model, mjx.com_pos(self.mjx_model, mjx.kinematics(self.mjx_model, d)))
     ok = self.task.success(self.static, params, d.qpos)
     return EnvState(physics=d, qpos=d.qpos, ctrl=d.ctrl, task=params, cam_path=cam_path,
                     step=jnp.zeros((), jnp.int32), success=ok, ever_success=ok)
