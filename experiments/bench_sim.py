@@ -23,31 +23,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from ucag_jax import _pytree
 from ucag_jax import layout
 from ucag_jax.sim import envs, scenes
-
-
-@_pytree.dataclass
-class _Params:
-  obj_qpos: jax.Array
-
-
-class NullTask:
-  """Objects at their home placement; never succeeds (benchmarks only)."""
-
-  name = "null"
-
-  def sample(self, key, scene):
-    q = np.asarray(scene.home_qpos)
-    obj = np.stack([q[scene.object_qpos_adr(n):scene.object_qpos_adr(n) + 7] for n in scene.objects])
-    return _Params(obj_qpos=jnp.asarray(obj) + 0.0 * jax.random.uniform(key, obj.shape))
-
-  def success(self, static, params, qpos):
-    return jnp.zeros((), bool)
-
-  def instruction(self, params, idx, heldout=False):
-    return ""
+from ucag_jax.sim.view import HomeTask  # objects at home, never succeeds
 
 
 def _block(x):
@@ -55,7 +33,7 @@ def _block(x):
 
 
 def bench_scene(name, backend, batches, steps, render_max):
-  env = envs.Env(name, NullTask(), backend=backend, image_size=64)
+  env = envs.Env(name, HomeTask(), backend=backend, image_size=64)
   rows = []
   mask = np.broadcast_to(layout.command_mask(name), (1, 80))
   for B in batches:

@@ -20,7 +20,7 @@ class HoldTask:
     qpos = np.asarray(scene.home_qpos)
     obj = np.stack([qpos[scene.object_qpos_adr(n):scene.object_qpos_adr(n) + 7] for n in scene.objects])
     jitter = jax.random.uniform(key, (len(scene.objects), 2), minval=-0.01, maxval=0.01)
-    return {"obj_qpos": jnp.asarray(obj).at[:, :2].add(jitter)}
+    return {"object_qpos": jnp.asarray(obj).at[:, :2].add(jitter)}
 
   def success(self, static, params, qpos):
     z = static.object_poses(qpos)[0, 2]
@@ -46,7 +46,7 @@ from ucag_jax import _pytree  # noqa: E402
 
 @_pytree.dataclass
 class _Params:
-  obj_qpos: jax.Array
+  object_qpos: jax.Array
 
 
 def test_backend_choice_is_reported(monkeypatch):
@@ -134,3 +134,26 @@ def test_egocentric_camera_moves_smoothly():
   assert all(np.all(d > 1e-5) for d in steps)  # it moves every step ...
   assert all(np.all(d < 0.02) for d in steps)  # ... smoothly (< 2 cm per 50 ms)
   assert not np.allclose(poses[1][0], poses[1][1])  # paths differ per episode
+
+
+def test_human_hand_anchors_follow_the_keypoints():
+  from ucag_jax import anchors
+  env = envs.Env("human_hand", _Task(), backend="c", image_size=8)
+  s = env.reset_batch(jax.random.split(jax.random.PRNGKey(6), 1))
+  d = env.scene.make_data()
+  m = env.model
+  adr = m.jnt_qposadr[m.joint("robot/hand_tx").id]
+  qpos = np.array(s.qpos)
+  qpos[0, adr] += 0.05  # slide the wrist 5 cm
+  phys = np.array(s.physics)
+  mujoco = __import__("mujoco")
+  mujoco.mj_setState(m, d, phys[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+  d.qpos[:] = qpos[0]
+  mujoco.mj_getState(m, d, phys[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+  s2 = s.replace(qpos=qpos, physics=phys)
+  o1, o2 = env.observe(s), env.observe(s2)
+  moved = np.asarray(o2.p0_world - o1.p0_world)[0, 0]
+  assert np.linalg.norm(moved) == pytest.approx(0.05, abs=1e-6)
+  mujoco.mj_kinematics(m, d)
+  kp = np.stack([d.site(f"robot/kp{i:02d}").xpos for i in range(21)])
+  np.testing.assert_allclose(o2.p1_world[0, 0], (kp[4] + kp[8]) / 2, atol=1e-5)

@@ -40,6 +40,7 @@ import numpy as np
 from ucag_jax import _pytree
 from ucag_jax import anchors as anchors_lib
 from ucag_jax import geometry
+from ucag_jax import kinematics
 from ucag_jax import layout
 from ucag_jax import translation
 from ucag_jax.sim import render
@@ -200,6 +201,10 @@ class Env:
         pos0[m.body_mocapid[bid]], quat0[m.body_mocapid[bid]] = m.body_pos[bid], m.body_quat[bid]
       self._mocap_batch = jax.jit(jax.vmap(
           lambda path, t: self._mocap_at(path, t, jnp.asarray(pos0), jnp.asarray(quat0))))
+    from ucag_jax import embodiments
+    emb = embodiments.get(self.scene.embodiment)
+    self._kp_chain = (kinematics.chain_from_model(m, [self.scene.robot_prefix + k for k in emb.keypoint_sites])
+                      if emb.keypoint_sites else None)
     self._observe = jax.jit(jax.vmap(self._observe_from_poses))
     self._success = jax.jit(jax.vmap(lambda params, qpos: self.task.success(self.static, params, qpos)))
 
@@ -227,7 +232,7 @@ class Env:
     params = self.task.sample(k_task, self.scene)
     qpos = jnp.asarray(self.scene.home_qpos)
     for i, a in enumerate(self.static.object_qpos_adr):
-      qpos = qpos.at[a:a + 7].set(params.obj_qpos[i])
+      qpos = qpos.at[a:a + 7].set(params.object_qpos[i])
     u = jax.random.uniform(k_cam, (10,))
     cam_path = jnp.concatenate([0.03 + 0.05 * u[0:3], 0.5 + 1.0 * u[3:6], 2 * jnp.pi * u[6:9],
                                 0.02 + 0.04 * u[9:10]])
@@ -361,8 +366,19 @@ class Env:
 
   def _observe_from_poses(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat):
     state80 = anchors_lib.state_from_qpos(self.robot, qpos)
-    anchors, T_world_base = anchors_lib.robot_anchors(self.robot, state80)
-    J = translation.anchor_jacobian(self.robot.chain, anchors_lib.chain_q(self.robot, state80), self.robot)
+    # Anchors from the full qpos (joints without a command slot — the human
+    # hand's wrist and fingers — move them too).
+    q = kinematics.q_from_qpos(self.robot.chain, qpos)
+    pos, R = kinematics.fk(self.robot.chain, q)
+    J = translation.anchor_jacobian(self.robot.chain, q, self.robot)
+    T_world_base = geometry.se3_from_rt(R[anchors_lib.SITE_BASE], pos[anchors_lib.SITE_BASE])
+    p0, p1 = pos[jnp.array([1, 4])], pos[jnp.array([2, 5])]
+    R_m, grip = R[jnp.array([3, 6])], anchors_lib.gripper_openness(self.robot, state80)
+    if self._kp_chain is not None:  # human hand: anchors from the 21 keypoints
+      kp, _ = kinematics.fk(self._kp_chain, kinematics.q_from_qpos(self._kp_chain, qpos))
+      h0, h1, hR, hg = anchors_lib.human_anchors(kp)
+      p0, p1 = jnp.stack([h0, h0]), jnp.stack([h1, h1])
+      R_m, grip = jnp.stack([hR, hR]), jnp.stack([hg, hg])
     T_base_world = geometry.se3_inverse(T_world_base)
     cams = jnp.asarray(self.camera_ids)
     T_wc = jax.vmap(render.camera_pose)(cam_xpos[cams], cam_xmat[cams])
@@ -373,8 +389,7 @@ class Env:
     return Obs(rgb=frames.rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(self.camera_ids), bool),
                proprio=state80, proprio_mask=jnp.asarray(self.robot.command_mask),
                T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
-               K=Ks, J=J, p0_world=anchors.p0, p1_world=anchors.p1, R_world=anchors.R,
-               gripper=anchors.gripper)
+               K=Ks, J=J, p0_world=p0, p1_world=p1, R_world=R_m, gripper=grip)
 
   def observe(self, state: EnvState) -> Obs:
     """Batched observations of every environment (renders the K views)."""
