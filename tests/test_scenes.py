@@ -1,9 +1,10 @@
 """Properties of the tabletop scenes (``ucag_jax.sim.scenes``), checked with C MuJoCo.
 
-One MJX test jits a single ``mjx.step`` of the panda scene and compares it
-with C MuJoCo's step (float32 vs float64: 1e-3 in qpos after one 5 ms step
-from rest). Everything else runs C MuJoCo at the scenes' control rate
-(``N_SUBSTEPS`` physics steps per control step).
+One MJX test (marked slow: its compile takes 30-45 s on 2 CPU cores) jits a
+single ``mjx.step`` of the panda scene and compares it with C MuJoCo's step
+(float32 vs float64: 1e-3 in qpos after one 5 ms step from rest); every scene
+goes through ``mjx.put_model``. Everything else runs C MuJoCo at the scenes'
+control rate (``N_SUBSTEPS`` physics steps per control step).
 """
 
 from __future__ import annotations
@@ -246,6 +247,7 @@ def test_friction_grasp_holds_and_releases(name):
   assert abs(d.qpos[a + 2] - start[2]) < 0.01
 
 
+@pytest.mark.slow  # 30-45 s of XLA compile on 2 CPU cores; tests/test_envs.py runs MJX on this scene in make test
 def test_mjx_step_matches_c_step():
   """One jitted mjx.step of the panda scene: finite and within 1e-3 of C MuJoCo's step."""
   s = scenes.get_scene("panda")
