@@ -3,6 +3,9 @@ PY_BOOT ?= python3
 VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
+# XLA's CPU fusion emitters blow up compile/run time of deep kinematic trees
+# (MJX, FK); harmless on GPU. See README "Running on a CPU".
+export XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_cpu_use_fusion_emitters=false)
 
 .PHONY: setup test test-slow bench clean
 

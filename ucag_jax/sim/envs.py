@@ -23,6 +23,10 @@ from the JAX default device (GPU/TPU → mjx, CPU → c), can be forced with
 ``backend=`` or ``UCAG_SIM_BACKEND``, and is always reported
 (``Env.backend``, and in ``repr``).
 
+On a CPU, start Python with ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false``
+(the Makefile and the test suite do): with jaxlib 0.10.x, XLA's CPU fusion
+emitters make MJX (and deep FK) compile and run orders of magnitude slower.
+
 Shapes: B environments, K views, S image side, nq/nv/nu model sizes.
 """
 

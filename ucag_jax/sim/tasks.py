@@ -52,6 +52,7 @@ Shapes: O objects of the scene, C = :data:`MAX_CHOICES` choice slots.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 from typing import Sequence
 
@@ -423,7 +424,7 @@ def _colour(obj: str) -> str:
 
 
 @dataclasses.dataclass(frozen=True)
-class Task:
+class Task(abc.ABC):
   """A language-conditioned task (pure data plus methods; shared by the scenes of a family).
 
   Attributes:
@@ -450,8 +451,9 @@ class Task:
     """``(C,)`` int32 choices."""
     return jnp.zeros((MAX_CHOICES,), jnp.int32)
 
+  @abc.abstractmethod
   def _layout(self, key: jax.Array, st: scenes_lib.SceneStatic, choice: jax.Array) -> jax.Array:
-    raise NotImplementedError
+    """``(O, 7)`` initial object qpos for these choices (jittable)."""
 
   def words(self, choice: np.ndarray) -> dict[str, str]:
     """Words filling the instruction templates for these choices."""
@@ -461,11 +463,13 @@ class Task:
     """Nouns every instruction of this task contains."""
     return ()
 
+  @abc.abstractmethod
   def _success(self, s: _State, choice: jax.Array) -> jax.Array:
-    raise NotImplementedError
+    """``()`` bool success of the state ``s`` (jittable)."""
 
+  @abc.abstractmethod
   def _success_state(self, scene: scenes_lib.Scene, qpos: np.ndarray, choice: np.ndarray) -> np.ndarray:
-    raise NotImplementedError
+    """A ``qpos`` in which the task is solved (host side; for tests)."""
 
   # -- public ---------------------------------------------------------------------------------------------------
   @property
