@@ -272,6 +272,12 @@ def node_poses(chain: Chain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
   return jax.lax.fori_loop(1, n, body, (R0, p0))
 
 
+def _site_poses(chain: Chain, R_w: jax.Array, p_w: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """Site positions ``(S, 3)`` and rotations ``(S, 3, 3)`` from node poses."""
+  Rn, pn = R_w[chain.site_node], p_w[chain.site_node]
+  return pn + jnp.einsum("sij,sj->si", Rn, chain.site_pos), jnp.einsum("sij,sjk->sik", Rn, chain.site_R)
+
+
 def fk(chain: Chain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
   """World poses of the chain's sites.
 
@@ -283,11 +289,7 @@ def fk(chain: Chain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     ``pos (S, 3)`` (m) and ``R (S, 3, 3)`` = MuJoCo's ``site_xpos`` /
     ``site_xmat``; padded sites sit at the world origin.
   """
-  R_w, p_w = node_poses(chain, q)
-  Rn, pn = R_w[chain.site_node], p_w[chain.site_node]
-  pos = pn + jnp.einsum("sij,sj->si", Rn, chain.site_pos)
-  R = jnp.einsum("sij,sjk->sik", Rn, chain.site_R)
-  return pos, R
+  return _site_poses(chain, *node_poses(chain, q))
 
 
 def fk_and_jacobian(chain: Chain, q: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -299,9 +301,7 @@ def fk_and_jacobian(chain: Chain, q: jax.Array) -> tuple[jax.Array, jax.Array, j
     world frame, as ``mj_jacSite``.
   """
   R_w, p_w = node_poses(chain, q)
-  Rn, pn = R_w[chain.site_node], p_w[chain.site_node]
-  pos = pn + jnp.einsum("sij,sj->si", Rn, chain.site_pos)
-  R = jnp.einsum("sij,sjk->sik", Rn, chain.site_R)
+  pos, R = _site_poses(chain, R_w, p_w)
   # A joint's own motion leaves its axis and anchor fixed, so the node frame
   # (after the joint) gives both in world coordinates.
   axis_w = jnp.einsum("nij,nj->ni", R_w, chain.jnt_axis)  # (N, 3)

@@ -579,6 +579,12 @@ class PickCube(Task):
     return _lift_held(scene, qpos, _SA_CUBES[int(choice[0])], 0)
 
 
+def _cube_on_plate(s: _State, cubes, plates, choice: jax.Array) -> jax.Array:
+  """``()`` bool: cube ``cubes[choice[0]]`` rests on plate ``plates[choice[1]]`` (jittable choice)."""
+  ok = jnp.stack([jnp.stack([s.on(s.i(c), s.i(p)) & s.resting(s.i(c)) for p in plates]) for c in cubes])
+  return ok[choice[0], choice[1]]
+
+
 @dataclasses.dataclass(frozen=True)
 class PlaceCubeOnPlate(Task):
   """choice ``[cube, plate]``."""
@@ -598,8 +604,7 @@ class PlaceCubeOnPlate(Task):
     return ("cube", "plate")
 
   def _success(self, s, choice):
-    ok = jnp.stack([jnp.stack([s.on(s.i(c), s.i(p)) & s.resting(s.i(c)) for p in _SA_PLATES]) for c in _SA_CUBES])
-    return ok[choice[0], choice[1]]
+    return _cube_on_plate(s, _SA_CUBES, _SA_PLATES, choice)
 
   def _success_state(self, scene, qpos, choice):
     return _put_on(scene, qpos, _SA_CUBES[int(choice[0])], _SA_PLATES[int(choice[1])])
@@ -781,8 +786,7 @@ class PlaceCubeSidePlate(Task):
     return ("cube", "plate")
 
   def _success(self, s, choice):
-    ok = jnp.stack([jnp.stack([s.on(s.i(c), s.i(p)) & s.resting(s.i(c)) for p in _BI_PLATES]) for c in _BI_CUBES])
-    return ok[choice[0], choice[1]]
+    return _cube_on_plate(s, _BI_CUBES, _BI_PLATES, choice)
 
   def _success_state(self, scene, qpos, choice):
     return _put_on(scene, qpos, _BI_CUBES[int(choice[0])], _BI_PLATES[int(choice[1])])
