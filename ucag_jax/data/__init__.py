@@ -1,0 +1,1 @@
+"""Demonstrations and the data pipeline: schema, experts, store, generation, loader, adapters."""
