@@ -6,7 +6,9 @@ default JAX device, in three modes: geom ids only (primary rays), shaded RGB +
 depth, and shaded with shadow rays (one more ray per pixel and light). The
 baseline is one ``mj_multiRay`` call per image (all pixel rays from the camera
 centre, C, single thread), which gives distances and geom ids only, so compare
-it with the ``ids`` row; ``mujoco.Renderer`` needs OpenGL, absent here.
+it with the ``ids`` row. Where OpenGL works (``MUJOCO_GL=egl`` on a GPU
+machine), ``mujoco.Renderer`` (rasterised RGB, one context, one thread) is a
+second baseline; where it does not, the table says why.
 
     python experiments/bench_render.py [--size 64] [--batches 1 4 16] [--json out.json]
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import platform
 import time
@@ -57,6 +60,28 @@ def _mj_multiray_seconds(m, d, cam_id, size, min_time=0.5):
       return dt / reps
 
 
+def _mj_renderer_seconds(m, d, size, min_time=0.5):
+  """Seconds per RGB image of ``mujoco.Renderer``, or the reason it cannot run."""
+  try:
+    r = mujoco.Renderer(m, size, size)
+  except Exception as e:  # no GL context: report, do not fail the benchmark
+    return None, f"{type(e).__name__}: {str(e).splitlines()[0][:80]}"
+  try:
+    for _ in range(3):
+      r.update_scene(d, camera=0)
+      r.render()
+    reps, t0 = 0, time.perf_counter()
+    while True:
+      r.update_scene(d, camera=0)
+      r.render()
+      reps += 1
+      dt = time.perf_counter() - t0
+      if dt >= min_time:
+        return dt / reps, ""
+  finally:
+    r.close()
+
+
 def main():
   ap = argparse.ArgumentParser()
   ap.add_argument("--size", type=int, default=64)
@@ -78,7 +103,13 @@ def main():
   print(f"device: {jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), "
         f"jax {jax.__version__}, mujoco {mujoco.__version__}, {S}x{S}, {m.ngeom} geoms, {m.nlight} light")
   print(f"C mj_multiRay (ids + distance), 1 thread: {1 / c_s:10.1f} images/s ({1e3 * c_s:.3f} ms/image)")
-  print(f"{'mode':>8} {'batch':>6} {'images/s':>12} {'ms/image':>10} {'vs C':>8} {'compile s':>10}")
+  gl_s, why = _mj_renderer_seconds(m, d, S)
+  if gl_s is None:
+    print(f"mujoco.Renderer (OpenGL, MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}): unavailable ({why})")
+  else:
+    print(f"mujoco.Renderer (OpenGL RGB, MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}), 1 thread: "
+          f"{1 / gl_s:10.1f} images/s ({1e3 * gl_s:.3f} ms/image)")
+  print(f"{'mode':>8} {'batch':>6} {'images/s':>12} {'ms/image':>10} {'vs C':>8} {'compile s':>10}" + (f" {'vs GL':>8}" if gl_s else ""))
 
   rows = []
   modes = {
@@ -98,9 +129,11 @@ def main():
       s = _time(f, rm, cfg, xpos_B, xmat_B, T_world_cam, K) / B
       rows.append(dict(mode=mode, batch=B, images_per_s=1 / s, ms_per_image=1e3 * s, ratio_vs_c=c_s / s,
                        compile_s=compile_s))
-      print(f"{mode:>8} {B:>6} {1 / s:12.1f} {1e3 * s:10.3f} {c_s / s:8.3f} {compile_s:10.2f}")
+      gl = f" {gl_s / s:8.3f}" if gl_s else ""
+      print(f"{mode:>8} {B:>6} {1 / s:12.1f} {1e3 * s:10.3f} {c_s / s:8.3f} {compile_s:10.2f}{gl}")
   if args.json:
-    pathlib.Path(args.json).write_text(json.dumps(dict(size=S, c_multiray_images_per_s=1 / c_s, rows=rows), indent=1))
+    pathlib.Path(args.json).write_text(json.dumps(dict(size=S, c_multiray_images_per_s=1 / c_s,
+                                                    gl_renderer_images_per_s=(1 / gl_s) if gl_s else None, rows=rows), indent=1))
 
 
 if __name__ == "__main__":
