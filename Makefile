@@ -7,7 +7,7 @@ STAMP   := $(VENV)/.installed
 # (MJX, FK); harmless on GPU. See README "Running on a CPU".
 export XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_cpu_use_fusion_emitters=false)
 
-.PHONY: setup test test-slow bench clean
+.PHONY: setup test test-slow bench data clean
 
 $(STAMP): pyproject.toml
 	$(PY_BOOT) -m venv $(VENV)
@@ -25,6 +25,10 @@ test: $(STAMP)
 ## test-slow: only the checks marked slow
 test-slow: $(STAMP)
 	JAX_PLATFORMS=cpu $(PY) -m pytest -q -m slow
+
+## data: generate the default demonstration mixture under runs/data/default (resumable; ARGS="--scale 20" etc.)
+data: $(STAMP)
+	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PY) -m ucag_jax.data.generate $(ARGS)
 
 ## bench: the benchmarks under experiments/ (each prints a table)
 bench: $(STAMP)

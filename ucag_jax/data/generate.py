@@ -1,0 +1,211 @@
+"""Generate the default demonstration mixture: every embodiment and task, N episodes each.
+
+    python -m ucag_jax.data.generate [--out runs/data/default] [--episodes 12]
+        [--embodiments panda,aloha,gr1,human_hand] [--scale 1.0] [--backend c|mjx]
+
+For each embodiment and each of its demonstration tasks
+(:func:`ucag_jax.sim.tasks.demo_tasks_for`), scripted experts
+(:mod:`ucag_jax.data.experts`) run batches of seeded episodes; successful ones
+are written as HDF5 shards (:mod:`ucag_jax.data.store`), failed ones are
+counted and dropped. The human hand additionally records a *no-depth*
+variant (keypoints in pixels only, 3-D channels masked). The job is
+resumable: a shard that is complete on disk is skipped, and its expert
+statistics are read back from ``stats/<shard>.json``. At the end it prints the
+per-task expert success and the hours of demonstration per embodiment (the
+paper's Table 1).
+
+``--scale`` multiplies the episode counts (the default makes what this 2-core
+CPU generates in about 10 minutes; use e.g. ``--scale 20`` on a GPU machine
+with ``--backend mjx``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import json
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+DEFAULT_ROOT = "runs/data/default"
+DEFAULT_EMBODIMENTS = ("panda", "aloha", "gr1", "human_hand")
+DEFAULT_EPISODES = 12  # per task and variant, at --scale 1
+DEFAULT_PER_SHARD = 12
+MAX_ATTEMPT_FACTOR = 3  # give up on a shard after this many times its size in attempts
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+  """One shard to make: ``episodes`` successful demos of one task on one embodiment."""
+
+  embodiment: str
+  task: str
+  variant: str  # "" or "nodepth"
+  part: int
+  episodes: int
+
+  @property
+  def shard(self) -> str:
+    v = f"-{self.variant}" if self.variant else ""
+    return f"{self.embodiment}__{self.task}{v}__{self.part:03d}"
+
+  def seed(self, attempt: int) -> int:
+    """A distinct, stable seed per (shard, attempt)."""
+    h = 0
+    for ch in self.shard:
+      h = (h * 131 + ord(ch)) % 2_000_003
+    return h * 10_000 + attempt
+
+
+def plan_jobs(embodiments, episodes: int, per_shard: int) -> list[Job]:
+  """The shards of a mixture, in a fixed order."""
+  from ucag_jax.sim import tasks as tasks_lib
+  jobs = []
+  for emb in embodiments:
+    variants = ("", "nodepth") if emb == "human_hand" else ("",)
+    for task in tasks_lib.demo_tasks_for(emb):
+      for variant in variants:
+        n = episodes if not variant else max(1, episodes // 2)
+        parts = [per_shard] * (n // per_shard) + ([n % per_shard] if n % per_shard else [])
+        jobs += [Job(emb, task.name, variant, i, k) for i, k in enumerate(parts)]
+  return jobs
+
+
+def _stats_path(root: pathlib.Path, shard: str) -> pathlib.Path:
+  return root / "stats" / f"{shard}.json"
+
+
+def _write_json_atomic(path: pathlib.Path, obj) -> None:
+  path.parent.mkdir(parents=True, exist_ok=True)
+  tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
+  tmp.write_text(json.dumps(obj, indent=1))
+  os.replace(tmp, path)
+
+
+def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict) -> dict:
+  """Make one shard; returns its statistics (attempted, succeeded, frames, fps, steps)."""
+  import jax
+  from ucag_jax.data import experts, store
+  from ucag_jax.sim import envs, tasks as tasks_lib
+  key = (job.embodiment, job.task)
+  if key not in envs_cache:
+    envs_cache[key] = envs.Env(job.embodiment, tasks_lib.get_task(job.task), backend=backend, image_size=image_size)
+  env = envs_cache[key]
+  kept, attempted, failed, steps = [], 0, 0, []
+  while len(kept) < job.episodes and attempted < MAX_ATTEMPT_FACTOR * job.episodes:
+    n = job.episodes - len(kept)
+    seeds = [job.seed(attempted + i) for i in range(n)]
+    keys = np.stack([np.asarray(jax.random.PRNGKey(s)) for s in seeds])
+    run = experts.run(env, keys)
+    eps, n_failed = experts.to_episodes(env, run, seeds=seeds, depth=(job.variant != "nodepth"))
+    attempted += n
+    failed += n_failed
+    kept += eps
+    steps += [e.length for e in eps]
+  kept = kept[:job.episodes]
+  if kept:
+    store.write_shard(root, job.shard, kept)
+  stats = dict(embodiment=job.embodiment, task=job.task, variant=job.variant, attempted=attempted,
+               succeeded=attempted - failed, stored=len(kept), frames=int(sum(e.length for e in kept)),
+               fps=float(kept[0].meta.fps) if kept else 20.0, backend=env.backend)
+  _write_json_atomic(_stats_path(root, job.shard), stats)
+  return stats
+
+
+def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS, episodes: int = DEFAULT_EPISODES,
+             per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0, backend: str | None = None, image_size: int = 64,
+             progress: bool = True) -> list[dict]:
+  """Make (or complete) the mixture under ``root``; returns the per-shard statistics."""
+  from tqdm import tqdm
+  from ucag_jax.data import store
+  root = pathlib.Path(root)
+  root.mkdir(parents=True, exist_ok=True)
+  n = max(1, int(round(episodes * scale)))
+  jobs = plan_jobs(embodiments, n, per_shard)
+  all_stats, envs_cache = [], {}
+  bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
+  for job in bar:
+    bar.set_postfix_str(job.shard)
+    sp = _stats_path(root, job.shard)
+    if sp.exists() and (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
+      all_stats.append(json.loads(sp.read_text()))  # resumed: complete on disk
+      continue
+    all_stats.append(run_job(job, root, backend, image_size, envs_cache))
+  return all_stats
+
+
+def report(stats: list[dict]) -> str:
+  """Markdown tables: expert success per task; episodes and hours per embodiment (Table 1)."""
+  per_task = collections.defaultdict(lambda: collections.Counter())
+  per_emb = collections.defaultdict(lambda: collections.Counter())
+  for s in stats:
+    k = (s["embodiment"], s["task"] + (f" ({s['variant']})" if s["variant"] else ""))
+    per_task[k].update(attempted=s["attempted"], succeeded=s["succeeded"], stored=s["stored"])
+    per_emb[s["embodiment"]].update(episodes=s["stored"], frames=s["frames"])
+    per_emb[s["embodiment"]]["fps"] = s["fps"]
+  lines = ["| embodiment | task | attempted | succeeded | expert success | stored |", "|---|---|---|---|---|---|"]
+  for (emb, task), c in per_task.items():
+    rate = c["succeeded"] / max(1, c["attempted"])
+    lines.append(f"| {emb} | {task} | {c['attempted']} | {c['succeeded']} | {100 * rate:.1f} % | {c['stored']} |")
+  from ucag_jax import embodiments as emb_lib
+  from ucag_jax.data import schema
+  lines += ["", "| domain | embodiment | episodes | frames | hours |", "|---|---|---|---|---|"]
+  for emb, c in per_emb.items():
+    dom = schema.FAMILY_DOMAIN[emb_lib.get(emb).family]
+    lines.append(f"| {dom} | {emb} | {c['episodes']} | {c['frames']} | {c['frames'] / c['fps'] / 3600:.3f} |")
+  return "\n".join(lines)
+
+
+def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
+                episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0) -> bool:
+  """Every shard of the mixture is on disk (or was given up on, with its statistics saved)."""
+  from ucag_jax.data import store
+  root = pathlib.Path(root)
+  n = max(1, int(round(episodes * scale)))
+  for job in plan_jobs(embodiments, n, per_shard):
+    sp = _stats_path(root, job.shard)
+    if not sp.exists() or not (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
+      return False
+  return True
+
+
+def ensure_default(root: str | os.PathLike = DEFAULT_ROOT, **kw) -> pathlib.Path:
+  """Generate the default mixture under ``root`` if it is missing or incomplete (says so)."""
+  if not is_complete(root, **kw):
+    print(f"[data] the default mixture under {root} is missing or incomplete: generating it "
+          "(resumable; `make data` does the same)", flush=True)
+    stats = generate(root, **kw)
+    print(report(stats), flush=True)
+  return pathlib.Path(root)
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(prog="python -m ucag_jax.data.generate", description=__doc__.split("\n")[0])
+  ap.add_argument("--out", default=DEFAULT_ROOT, help="store root (default %(default)s)")
+  ap.add_argument("--embodiments", default=",".join(DEFAULT_EMBODIMENTS))
+  ap.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="per task and variant at scale 1")
+  ap.add_argument("--per-shard", type=int, default=DEFAULT_PER_SHARD)
+  ap.add_argument("--scale", type=float, default=1.0, help="multiplies --episodes (GPU machine: e.g. 20)")
+  ap.add_argument("--backend", default=None, help="mjx | c (default: from the JAX device)")
+  ap.add_argument("--image-size", type=int, default=64)
+  ap.add_argument("--no-progress", action="store_true")
+  args = ap.parse_args(argv)
+  embs = tuple(e for e in args.embodiments.split(",") if e)
+  from ucag_jax import embodiments as emb_lib
+  for e in embs:
+    emb_lib.get(e)  # unknown names: a clear error listing the known ones
+  t0 = time.perf_counter()
+  stats = generate(args.out, embs, args.episodes, args.per_shard, args.scale, args.backend, args.image_size,
+                   progress=not args.no_progress)
+  print(report(stats))
+  print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; backend {stats[0]['backend'] if stats else '-'})")
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,469 @@
+"""The windowed loader: episodes of every source → fixed-shape, masked training batches.
+
+The paper's four stages (§2.2), in order:
+
+1. **Index** (:class:`EpisodeIndex`): every readable episode with its domain
+   and length; unreadable, too-short, incomplete (no valid frame) and failed
+   episodes are excluded and counted by reason, with their names. Mixture
+   weights are per domain (:attr:`LoaderConfig.domain_weights`); within a
+   domain an episode is drawn with probability proportional to its length, so
+   every frame of a domain is equally likely.
+2. **Views**: the episode's views at frame t, resized (area filter) to the
+   configured square size and packed into ``n_views`` slots with view masks
+   (missing slots zero, masked); simulated episodes without stored images are
+   re-rendered from their states (:mod:`ucag_jax.data.views`). Colour
+   augmentation (brightness, contrast, saturation) and paraphrase sampling.
+3. **Geometry**: ``g (H, 30)`` from the anchors in the camera frame of view 0
+   at t (:func:`ucag_jax.anchors.motion_chunk`), commands ``(H, 80)``, state,
+   ``T_base_cam``, ``J``, each with its mask. With probability
+   ``view_aug_prob`` a simulated sample gets a re-sampled pose of view 0's
+   camera: the view is re-rendered from the stored state and every
+   camera-frame label (``g``, ``T_base_cam``, pixel anchors) is recomputed for
+   that pose.
+4. **Windows** of H = 30 steps from t: steps past the episode's end (or
+   invalid frames) are masked.
+
+``Loader.batch(step)`` is a pure function of ``(seed, step)``: resuming
+training at step i sees exactly the batches an uninterrupted run would.
+``Loader.device_batch(step)`` puts it on the devices with the batch axis
+sharded over all of them.
+
+Shapes: B batch, K view slots, S image side, H horizon, T episode frames.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import functools
+import logging
+from typing import Callable, Iterable, Sequence
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ucag_jax import anchors as anchors_lib
+from ucag_jax import geometry
+from ucag_jax import layout
+from ucag_jax.data import schema
+from ucag_jax.data import views as views_lib
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class LoaderConfig:
+  """What a batch looks like and how it is sampled.
+
+  Attributes:
+    batch_size: B.
+    n_views: K view slots.
+    image_size: S.
+    horizon: H (the paper's 30).
+    text_len: instruction bytes kept.
+    min_length: episodes shorter than this many frames are excluded.
+    domain_weights: ``((domain, weight), ...)``; domains absent from the data
+      are ignored, the rest renormalised. Default: equal per domain present.
+    colour_jitter: amplitude of brightness/contrast/saturation jitter (0 = off).
+    paraphrase_prob: probability of replacing the instruction by a paraphrase.
+    view_aug_prob: probability that a simulated sample's view 0 is re-rendered
+      from a re-sampled camera pose (labels recomputed).
+    view_aug_shift_m, view_aug_rot_rad: per-axis bounds of that re-sampling.
+    include_failed: keep episodes whose ``meta.success`` is False.
+    cache_episodes: episodes kept in memory (least recently used evicted).
+  """
+
+  batch_size: int = 32
+  n_views: int = 2
+  image_size: int = 64
+  horizon: int = layout.HORIZON
+  text_len: int = schema.TEXT_BYTES
+  min_length: int = 8
+  domain_weights: tuple[tuple[str, float], ...] = ()
+  colour_jitter: float = 0.1
+  paraphrase_prob: float = 0.5
+  view_aug_prob: float = 0.0
+  view_aug_shift_m: float = 0.03
+  view_aug_rot_rad: float = 0.05
+  include_failed: bool = False
+  cache_episodes: int = 4096
+
+  def __post_init__(self):
+    if self.batch_size < 1 or self.n_views < 1 or self.image_size < 8 or self.horizon < 1:
+      raise ValueError(f"LoaderConfig: batch_size, n_views, horizon must be >= 1 and image_size >= 8; got {self}")
+    for d, w in self.domain_weights:
+      schema.domain_index(d)
+      if not w >= 0:
+        raise ValueError(f"LoaderConfig.domain_weights: weight of {d!r} must be >= 0, got {w}")
+
+
+# ---- stage 1: the index -----------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class IndexEntry:
+  """One usable episode: where it comes from and what it is."""
+
+  name: str
+  domain: str
+  embodiment: str
+  task: str
+  length: int
+  read: Callable[[], schema.Episode] = dataclasses.field(repr=False, compare=False)
+
+
+@dataclasses.dataclass
+class EpisodeIndex:
+  """Usable episodes plus what was excluded.
+
+  Attributes:
+    entries: the usable episodes.
+    excluded: reason → count (``"unreadable"``, ``"too_short"``,
+      ``"incomplete"``, ``"failed"``, plus the store's skipped shards).
+    excluded_names: reason → up to 20 names, for the message.
+  """
+
+  entries: list[IndexEntry]
+  excluded: collections.Counter
+  excluded_names: dict[str, list[str]]
+
+  def exclude(self, reason: str, name: str, n: int = 1) -> None:
+    self.excluded[reason] += n
+    names = self.excluded_names.setdefault(reason, [])
+    if len(names) < 20:
+      names.append(name)
+
+  def summary(self) -> str:
+    """One line per domain and per exclusion reason."""
+    by_dom = collections.Counter(e.domain for e in self.entries)
+    frames = collections.Counter()
+    for e in self.entries:
+      frames[e.domain] += e.length
+    lines = [f"{len(self.entries)} episodes usable"]
+    lines += [f"  {d}: {by_dom[d]} episodes, {frames[d]} frames" for d in schema.DOMAINS if by_dom[d]]
+    for r, n in sorted(self.excluded.items()):
+      lines.append(f"  excluded ({r}): {n}  e.g. {', '.join(self.excluded_names.get(r, [])[:5])}")
+    return "\n".join(lines)
+
+
+def _check_usable(ep: schema.Episode, cfg: LoaderConfig) -> str | None:
+  if ep.length < cfg.min_length:
+    return "too_short"
+  if not np.asarray(ep.frame_valid).any():
+    return "incomplete"
+  if not (ep.meta.success or cfg.include_failed):
+    return "failed"
+  return None
+
+
+def index_episodes(episodes: Iterable[schema.Episode], cfg: LoaderConfig, prefix: str = "mem") -> EpisodeIndex:
+  """Index in-memory episodes (e.g. from an adapter); invalid ones are excluded and counted."""
+  index = EpisodeIndex([], collections.Counter(), {})
+  for i, ep in enumerate(episodes):
+    name = f"{prefix}/{i}"
+    try:
+      schema.validate_episode(ep, name)
+    except schema.EpisodeError as e:
+      log.warning("excluding %s: %s", name, e)
+      index.exclude("unreadable", name)
+      continue
+    reason = _check_usable(ep, cfg)
+    if reason:
+      index.exclude(reason, name)
+      continue
+    index.entries.append(IndexEntry(name, ep.meta.domain, ep.meta.embodiment, ep.meta.task, ep.length,
+                                    read=functools.partial(lambda e: e, ep)))
+  return index
+
+
+def index_store(roots: str | Sequence[str], cfg: LoaderConfig) -> EpisodeIndex:
+  """Index one or more episode stores (:mod:`ucag_jax.data.store`).
+
+  Shards the store cannot read are counted under their reason; episodes are
+  checked from the index's metadata (length, success), and read lazily.
+  """
+  from ucag_jax.data import store
+  roots = [roots] if isinstance(roots, str) else list(roots)
+  index = EpisodeIndex([], collections.Counter(), {})
+  for root in roots:
+    ds = store.open_dataset(root)
+    for name, reason in ds.skipped:
+      index.exclude(f"unreadable ({reason})" if reason else "unreadable", name)
+    for entry in ds.episodes:
+      name = f"{root}:{entry.shard}/{entry.id}"
+      if entry.length < cfg.min_length:
+        index.exclude("too_short", name)
+        continue
+      if not (entry.success or cfg.include_failed):
+        index.exclude("failed", name)
+        continue
+      index.entries.append(IndexEntry(name, entry.domain, entry.embodiment, entry.task, entry.length,
+                                      read=functools.partial(ds.read, entry)))
+  return index
+
+
+# ---- stages 2-4: one sample -------------------------------------------------------------------
+
+
+def _resize(img: np.ndarray, S: int) -> np.ndarray:
+  if img.shape[0] == S and img.shape[1] == S:
+    return img
+  interp = cv2.INTER_AREA if img.shape[0] > S else cv2.INTER_LINEAR
+  return cv2.resize(img, (S, S), interpolation=interp)
+
+
+def colour_jitter(rng: np.random.Generator, rgb_KxSxSx3: np.ndarray, amount: float) -> np.ndarray:
+  """Brightness, contrast and saturation jitter, one draw per sample (all its views).
+
+  Args:
+    rgb_KxSxSx3: uint8 views.
+    amount: each factor is drawn from ``[1 - amount, 1 + amount]``.
+
+  Returns:
+    uint8 of the same shape.
+  """
+  if amount <= 0:
+    return rgb_KxSxSx3
+  b, c, s = rng.uniform(1 - amount, 1 + amount, 3)
+  x = rgb_KxSxSx3.astype(np.float32) / 255.0
+  grey = x.mean(-1, keepdims=True)
+  x = grey + s * (x - grey)  # saturation
+  x = x.mean((-3, -2, -1), keepdims=True) + c * (x - x.mean((-3, -2, -1), keepdims=True))  # contrast
+  x = b * x  # brightness
+  return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
+
+
+def _project_px(T_world_cam: np.ndarray, K: np.ndarray, p_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """``uv (..., 2)`` pixels and ``in_front (...)`` of world points ``(..., 3)`` in one camera."""
+  T_cam_world = np.linalg.inv(T_world_cam)
+  p_cam = p_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+  z = p_cam[..., 2]
+  zs = np.where(z > 1e-3, z, 1.0)  # behind the camera: masked, any finite value
+  uv = np.stack([K[0, 0] * p_cam[..., 0] / zs + K[0, 2], K[1, 1] * p_cam[..., 1] / zs + K[1, 2]], -1)
+  return uv, z > 1e-3
+
+
+@functools.partial(jax.jit, static_argnames=("horizon",))
+def _motion_windows(p0_BxWx2x3, p1_BxWx2x3, R_BxWx2x3x3, grip_BxWx2, T_BxWx4x4, step_valid_BxW, chan_BxWx2x3,
+                    arm_valid_Bx2, camera_moves_B, horizon):
+  """Batched :func:`motion_chunk` over windows of W = H + 1 frames starting at their frame 0."""
+
+  def one(p0, p1, R, gr, T, sv, ch, av, cm):
+    g, m = anchors_lib.motion_chunk(p0, p1, R, gr, T, 0, arm_valid=av, step_valid=sv, channel_valid=ch,
+                                    camera_moves=True, horizon=horizon)
+    cam = jnp.arange(layout.MOTION_DIM) >= 2 * layout.BLOCK
+    m = m & ~(cam & ~cm)
+    return jnp.where(m, g, 0.0), m
+
+  return jax.vmap(one)(p0_BxWx2x3, p1_BxWx2x3, R_BxWx2x3x3, grip_BxWx2, T_BxWx4x4, step_valid_BxW, chan_BxWx2x3,
+                       arm_valid_Bx2, camera_moves_B)
+
+
+class Loader:
+  """Fixed-shape batches from an :class:`EpisodeIndex`.
+
+  Args:
+    index: from :func:`index_store` / :func:`index_episodes`, or a store root
+      (or list of roots) to index.
+    cfg: :class:`LoaderConfig`.
+    seed: the batch for ``step`` depends only on ``(seed, step)``.
+  """
+
+  def __init__(self, index: EpisodeIndex | str | Sequence[str], cfg: LoaderConfig | None = None, seed: int = 0):
+    self.cfg = cfg or LoaderConfig()
+    if not isinstance(index, EpisodeIndex):
+      index = index_store(index, self.cfg)
+    self.index = index
+    self.seed = int(seed)
+    if not index.entries:
+      raise ValueError("the loader has no usable episodes:\n" + index.summary()
+                       + "\nGenerate data first (`make data`) or point it at a store root.")
+    by_dom: dict[str, list[int]] = collections.defaultdict(list)
+    for i, e in enumerate(index.entries):
+      by_dom[e.domain].append(i)
+    weights = dict(self.cfg.domain_weights) if self.cfg.domain_weights else {d: 1.0 for d in by_dom}
+    self.domains = [d for d in schema.DOMAINS if d in by_dom and weights.get(d, 0.0) > 0]
+    if not self.domains:
+      raise ValueError(f"domain_weights {self.cfg.domain_weights} give zero weight to every domain present "
+                       f"({sorted(by_dom)})")
+    w = np.array([weights[d] for d in self.domains], np.float64)
+    self.domain_p = w / w.sum()
+    self._members = {d: np.array(by_dom[d]) for d in self.domains}
+    self._member_p = {}
+    for d in self.domains:
+      lengths = np.array([index.entries[i].length for i in by_dom[d]], np.float64)
+      self._member_p[d] = lengths / lengths.sum()
+    self._cache: collections.OrderedDict[int, schema.Episode] = collections.OrderedDict()
+    self.read_failures = collections.Counter()
+
+  # ---- info ------------------------------------------------------------------------------------
+  @property
+  def n_episodes(self) -> int:
+    return len(self.index.entries)
+
+  @property
+  def stats(self) -> dict:
+    """JSON-able data statistics (saved with checkpoints)."""
+    frames = collections.Counter()
+    eps = collections.Counter()
+    for e in self.index.entries:
+      frames[e.domain] += e.length
+      eps[e.domain] += 1
+    return {"episodes": dict(eps), "frames": dict(frames), "excluded": dict(self.index.excluded),
+            "domain_p": dict(zip(self.domains, map(float, self.domain_p))), "seed": self.seed,
+            "config": dataclasses.asdict(self.cfg)}
+
+  def episode(self, i: int) -> schema.Episode:
+    """Episode ``i`` of the index (cached)."""
+    if i in self._cache:
+      self._cache.move_to_end(i)
+      return self._cache[i]
+    ep = self.index.entries[i].read()
+    self._cache[i] = ep
+    while len(self._cache) > self.cfg.cache_episodes:
+      self._cache.popitem(last=False)
+    return ep
+
+  # ---- sampling ---------------------------------------------------------------------------------
+  def draw(self, rng: np.random.Generator, n: int) -> list[tuple[int, int]]:
+    """``n`` (episode index, frame t) pairs drawn by the mixture."""
+    out = []
+    doms = rng.choice(len(self.domains), size=n, p=self.domain_p)
+    for di in doms:
+      d = self.domains[di]
+      i = int(rng.choice(self._members[d], p=self._member_p[d]))
+      t = int(rng.integers(0, self.index.entries[i].length))
+      out.append((i, t))
+    return out
+
+  def batch(self, step: int) -> schema.Batch:
+    """The batch for training step ``step`` (numpy, deterministic by ``(seed, step)``)."""
+    rng = np.random.default_rng([self.seed, int(step)])
+    picks = self.draw(rng, self.cfg.batch_size)
+    return self.make_batch([(self.episode(i), t) for i, t in picks], rng)
+
+  def device_batch(self, step: int, sharding: jax.sharding.Sharding | None = None) -> schema.Batch:
+    """:meth:`batch` on the devices, batch axis sharded over all of them (or ``sharding``)."""
+    b = self.batch(step)
+    if sharding is None:
+      n = jax.device_count()
+      if self.cfg.batch_size % n:
+        raise ValueError(f"batch_size {self.cfg.batch_size} is not divisible by the {n} devices; "
+                         "choose a multiple")
+      mesh = jax.sharding.Mesh(np.array(jax.devices()), ("data",))
+      sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("data"))
+    return jax.device_put(b, sharding)
+
+  def make_batch(self, samples: Sequence[tuple[schema.Episode, int]], rng: np.random.Generator) -> schema.Batch:
+    """Stages 2-4 for ``[(episode, t), ...]``; the batch is padded to ``batch_size`` with masked samples."""
+    cfg = self.cfg
+    B, K, S, H = cfg.batch_size, cfg.n_views, cfg.image_size, cfg.horizon
+    if len(samples) > B:
+      raise ValueError(f"{len(samples)} samples for a batch of {B}")
+    out = {k: np.zeros(s, d) for k, (s, d) in schema.batch_shapes(B, K, S, H, cfg.text_len).items()}
+    W = H + 1
+    win = dict(p0=np.zeros((B, W, 2, 3), np.float32), p1=np.zeros((B, W, 2, 3), np.float32),
+               R=np.tile(np.eye(3, dtype=np.float32), (B, W, 2, 1, 1)), grip=np.zeros((B, W, 2), np.float32),
+               T=np.tile(np.eye(4, dtype=np.float32), (B, W, 1, 1)), sv=np.zeros((B, W), bool),
+               ch=np.zeros((B, W, 2, 3), bool), av=np.zeros((B, 2), bool), cm=np.zeros(B, bool))
+    for b, (ep, t) in enumerate(samples):
+      self._sample(ep, t, rng, b, out, win)
+    g, gm = _motion_windows(win["p0"], win["p1"], win["R"], win["grip"], win["T"], win["sv"], win["ch"],
+                            win["av"], win["cm"], horizon=H)
+    out["g"], out["g_mask"] = np.asarray(g, np.float32), np.asarray(gm, bool)
+    return schema.Batch(**out)
+
+  def _sample(self, ep: schema.Episode, t: int, rng: np.random.Generator, b: int, out: dict, win: dict) -> None:
+    cfg = self.cfg
+    K, S, H, T = cfg.n_views, cfg.image_size, cfg.horizon, ep.length
+    meta = ep.meta
+    t = int(np.clip(t, 0, T - 1))
+    idx = np.arange(t, t + H + 1)
+    in_range = idx < T
+    idc = np.minimum(idx, T - 1)
+    T_wc = ep.T_world_cam[idc].astype(np.float64)  # (W, Kep, 4, 4)
+    T_bc = ep.T_base_cam[t].astype(np.float64)  # (Kep, 4, 4)
+    Ks = ep.K[t].astype(np.float64)  # (Kep, 3, 3)
+    n_v = min(K, ep.n_views)
+
+    # View augmentation: a re-sampled pose of view 0's camera (simulated episodes with states).
+    aug = ep.qpos is not None and cfg.view_aug_prob > 0 and rng.uniform() < cfg.view_aug_prob
+    if aug:
+      delta = views_lib.perturb_T_world_cam(rng, T_wc[0, 0], cfg.view_aug_shift_m, cfg.view_aug_rot_rad)
+      T_base_world = T_bc[0] @ np.linalg.inv(T_wc[0, 0])
+      T_wc = T_wc.copy()
+      T_wc[:, 0] = T_wc[:, 0] @ delta
+      T_bc = T_bc.copy()
+      T_bc[0] = T_base_world @ T_wc[0, 0]
+
+    # Stage 2: views.
+    vv = np.asarray(ep.view_valid[t], bool)
+    for k in range(n_v):
+      if not vv[k]:
+        continue
+      if (k == 0 and aug) or ep.rgb is None:
+        if ep.qpos is None:
+          continue  # no image and no state to render it from: the slot stays masked
+        rnd = views_lib.scene_renderer(meta.embodiment, S)
+        K_S = Ks[k] * (S / meta.image_size)
+        K_S[2, 2] = 1.0
+        mp = None if ep.mocap_pos is None else ep.mocap_pos[t:t + 1]
+        mq = None if ep.mocap_quat is None else ep.mocap_quat[t:t + 1]
+        rgb, _ = rnd.render(ep.qpos[t:t + 1], T_wc[0:1, k], K_S[None], mp, mq)
+        out["rgb"][b, k] = rgb[0]
+      else:
+        out["rgb"][b, k] = _resize(np.asarray(ep.rgb[t, k]), S)
+      out["view_mask"][b, k] = True
+    out["rgb"][b] = colour_jitter(rng, out["rgb"][b], cfg.colour_jitter)
+
+    # Language.
+    text = meta.instruction
+    if meta.paraphrases and rng.uniform() < cfg.paraphrase_prob:
+      text = meta.paraphrases[int(rng.integers(len(meta.paraphrases)))]
+    out["text"][b], out["text_mask"][b] = schema.text_bytes(text, cfg.text_len)
+
+    # Stage 3: geometry at t.
+    fv = np.asarray(ep.frame_valid, bool)
+    out["proprio"][b] = ep.proprio[t]
+    out["proprio_mask"][b] = np.asarray(ep.proprio_mask, bool) & fv[t]
+    out["state"][b] = ep.proprio[t]
+    out["T_base_cam"][b] = T_bc[0]
+    out["J"][b] = ep.J[t]
+    out["geo_valid"][b] = bool(ep.base_valid) and bool(ep.J_valid) and fv[t]
+    out["slot_mask"][b] = ep.command_mask
+    out["domain"][b] = schema.domain_index(meta.domain)
+    out["sample_valid"][b] = True
+
+    # Commands: row h holds the target sent at t + h (it produces frame t + h + 1).
+    cidx = np.arange(t, t + H)
+    cok = (cidx < T) & fv[np.minimum(cidx, T - 1)] & fv[t]
+    out["cmd"][b] = np.where(cok[:, None], ep.command[np.minimum(cidx, T - 1)], 0.0)
+    out["cmd_mask"][b] = cok[:, None] & np.asarray(ep.command_mask, bool)[None]
+
+    # Pixel anchors of frame t in every view slot (normalised by the image side).
+    arm_valid = np.asarray(ep.arm_valid, bool)
+    xyz_ok = np.asarray(ep.channel_valid[t, :, 0], bool) & arm_valid & fv[t]
+    pts = np.stack([ep.p0_world[t], ep.p1_world[t]], axis=1).astype(np.float64)  # (2 arms, 2 anchors, 3)
+    for k in range(n_v):
+      if not out["view_mask"][b, k]:
+        continue
+      uv, front = _project_px(T_wc[0, k], Ks[k], pts)
+      out["anchor_px"][b, k] = (uv / meta.image_size).astype(np.float32)
+      out["anchor_px_mask"][b, k] = front & xyz_ok[:, None]
+    if ep.keypoints_px is not None and not xyz_ok[0] and out["view_mask"][b, 0] and not aug:
+      # No depth: the tracker's pixels still locate the hand in view 0.
+      kp = np.asarray(ep.keypoints_px[t], np.float64)
+      uv = np.stack([kp[0], 0.5 * (kp[4] + kp[8])])
+      out["anchor_px"][b, 0, 0] = (uv / meta.image_size).astype(np.float32)
+      out["anchor_px_mask"][b, 0, 0] = np.isfinite(uv).all(-1) & arm_valid[0] & fv[t]
+
+    # Stage 4: the motion window (computed batched in make_batch).
+    win["p0"][b], win["p1"][b] = ep.p0_world[idc], ep.p1_world[idc]
+    win["R"][b], win["grip"][b] = ep.R_world[idc], ep.gripper[idc]
+    win["T"][b] = T_wc[:, 0]
+    win["sv"][b] = in_range & fv[idc]
+    win["ch"][b] = ep.channel_valid[idc]
+    win["av"][b] = arm_valid
+    win["cm"][b] = bool(meta.camera_moves)

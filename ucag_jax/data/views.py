@@ -1,0 +1,117 @@
+"""Views of stored simulated episodes: re-rendering from physics state, and view augmentation.
+
+Simulated episodes keep the state of every frame (``qpos`` plus the mocap
+poses of a moving camera), so any camera can be rendered afterwards with the
+same ray-cast renderer the environments use (:mod:`ucag_jax.sim.render`).
+View augmentation re-samples the pose of a camera, renders the new view and
+recomputes every camera-frame label for it: since the labels are computed
+from world-frame anchors and ``T_world_cam`` (:func:`ucag_jax.anchors.motion_chunk`),
+replacing ``T_world_cam`` by the perturbed pose and ``T_base_cam`` by
+``T_base_world @ T_world_cam'`` is all it takes.
+
+Shapes: N frames to render, S image side, G geoms, M mocap bodies.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import cv2
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from ucag_jax.sim import render as render_lib
+
+
+def perturb_T_world_cam(rng: np.random.Generator, T_world_cam: np.ndarray, shift_m: float,
+                        rot_rad: float) -> np.ndarray:
+  """A re-sampled camera pose near ``T_world_cam``.
+
+  The camera moves by a uniform offset of up to ``shift_m`` per axis and turns
+  by a rotation vector of up to ``rot_rad`` per axis, both in its own frame.
+
+  Args:
+    T_world_cam: ``(4, 4)`` OpenCV camera pose.
+
+  Returns:
+    ``T_cam_newcam (4, 4)``: apply as ``T_world_cam @ T_cam_newcam`` to every
+    frame of a window (a moving camera keeps its motion).
+  """
+  del T_world_cam  # the delta lives in the camera frame
+  w = rng.uniform(-rot_rad, rot_rad, 3)
+  t = rng.uniform(-shift_m, shift_m, 3)
+  R, _ = cv2.Rodrigues(w)
+  T = np.eye(4)
+  T[:3, :3], T[:3, 3] = R, t
+  return T
+
+
+class SceneRenderer:
+  """Renders stored states of one embodiment's scene (host side, jitted core).
+
+  Args:
+    embodiment: registry name (its scene from :func:`ucag_jax.sim.scenes.get_scene`).
+    image_size: S.
+  """
+
+  def __init__(self, embodiment: str, image_size: int):
+    from ucag_jax.sim import scenes
+    self.scene = scenes.get_scene(embodiment)
+    self.model = self.scene.model
+    self.data = mujoco.MjData(self.model)
+    self.render_model = render_lib.RenderModel.from_mujoco(self.model)
+    self.config = render_lib.RenderConfig(size=int(image_size))
+    rm, cfg = self.render_model, self.config
+    self._render = jax.jit(jax.vmap(lambda gx, gm, T, K: render_lib.render(rm, cfg, gx, gm, T, K)))
+    self._ids = jax.jit(jax.vmap(lambda gx, gm, T, K: render_lib.render_geom_ids(rm, cfg, gx, gm, T, K)))
+
+  def geom_poses(self, qpos: np.ndarray, mocap_pos: np.ndarray | None = None,
+                 mocap_quat: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``geom_xpos (N, G, 3)``, ``geom_xmat (N, G, 3, 3)`` float32 for ``qpos (N, nq)``."""
+    m, d = self.model, self.data
+    qpos = np.asarray(qpos, np.float64)
+    if qpos.ndim != 2 or qpos.shape[1] != m.nq:
+      raise ValueError(f"qpos must have shape (N, {m.nq}) for scene {self.scene.name!r}, got {qpos.shape}")
+    N = qpos.shape[0]
+    gx = np.zeros((N, m.ngeom, 3), np.float32)
+    gm = np.zeros((N, m.ngeom, 3, 3), np.float32)
+    for i in range(N):
+      d.qpos[:] = qpos[i]
+      if m.nmocap and mocap_pos is not None:
+        d.mocap_pos[:], d.mocap_quat[:] = mocap_pos[i], mocap_quat[i]
+      mujoco.mj_kinematics(m, d)
+      gx[i], gm[i] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
+    return gx, gm
+
+  def render(self, qpos: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray,
+             mocap_pos: np.ndarray | None = None, mocap_quat: np.ndarray | None = None,
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Render N states from N cameras.
+
+    Args:
+      qpos: ``(N, nq)``; mocap_pos ``(N, M, 3)``, mocap_quat ``(N, M, 4)`` if the scene has mocap bodies.
+      T_world_cam: ``(N, 4, 4)``; K: ``(N, 3, 3)`` intrinsics for an S x S image.
+
+    Returns:
+      ``rgb (N, S, S, 3)`` uint8 and ``depth_m (N, S, S)`` float32.
+    """
+    gx, gm = self.geom_poses(qpos, mocap_pos, mocap_quat)
+    f = self._render(jnp.asarray(gx), jnp.asarray(gm), jnp.asarray(T_world_cam, jnp.float32),
+                     jnp.asarray(K, jnp.float32))
+    return np.asarray(f.rgb), np.asarray(f.depth_m)
+
+  def geom_ids(self, qpos: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray,
+               mocap_pos: np.ndarray | None = None, mocap_quat: np.ndarray | None = None) -> np.ndarray:
+    """Geom-id images ``(N, S, S)`` int32 (-1 on a miss) for the same inputs as :meth:`render`."""
+    gx, gm = self.geom_poses(qpos, mocap_pos, mocap_quat)
+    ids = self._ids(jnp.asarray(gx), jnp.asarray(gm), jnp.asarray(T_world_cam, jnp.float32),
+                                jnp.asarray(K, jnp.float32))
+    return np.asarray(ids)
+
+
+@functools.lru_cache(maxsize=8)
+def scene_renderer(embodiment: str, image_size: int) -> SceneRenderer:
+  """A cached :class:`SceneRenderer` per (embodiment, size)."""
+  return SceneRenderer(embodiment, image_size)
