@@ -28,7 +28,7 @@ test-slow: $(STAMP)
 
 ## data: generate the default demonstration mixture under runs/data/default (resumable; ARGS="--scale 20" etc.)
 data: $(STAMP)
-	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PY) -m ucag_jax.data.generate $(ARGS)
+	$(PY) -m ucag_jax.data.generate $(ARGS)
 
 ## bench: the benchmarks under experiments/ (each prints a table)
 bench: $(STAMP)

@@ -368,6 +368,21 @@ class Env:
       cx[b], cm[b] = d.cam_xpos, d.cam_xmat.reshape(-1, 3, 3)
     return gx, gm, cx, cm
 
+  def mocap_poses(self, state: EnvState) -> tuple[np.ndarray, np.ndarray]:
+    """``mocap_pos (B, M, 3)`` and ``mocap_quat (B, M, 4)`` (wxyz) of every environment now.
+
+    With ``qpos`` they fix every view (the moving camera rides a mocap body);
+    ``M`` = 0 for scenes without mocap bodies.
+    """
+    B = np.shape(state.qpos)[0]
+    M = self.model.nmocap
+    if M == 0:
+      return np.zeros((B, 0, 3)), np.zeros((B, 0, 4))
+    if self.backend == "mjx":
+      return np.asarray(state.physics.mocap_pos), np.asarray(state.physics.mocap_quat)
+    mpos, mquat = self._mocap_batch(jnp.asarray(state.cam_path), jnp.asarray(np.asarray(state.step) / CONTROL_HZ))
+    return np.asarray(mpos, np.float64), np.asarray(mquat, np.float64)
+
   def _observe_from_poses(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat):
     state80 = anchors_lib.state_from_qpos(self.robot, qpos)
     # Anchors from the full qpos (joints without a command slot — the human

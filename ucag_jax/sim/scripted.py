@@ -56,6 +56,7 @@ from ucag_jax import translation
 DEFAULT_MAX_STEP_M = 0.02  # per control step (0.4 m/s at 20 Hz)
 DEFAULT_GAIN = 0.5  # fraction of the remaining error commanded per step (damps actuator lag)
 MAX_YAW_STEP_RAD = 0.15  # per control step
+MAX_HINGE_STEP_RAD = 0.1  # per control step, human-hand wrist hinges following Script.hinge_rad
 
 
 # ---- plans (static, per embodiment) ------------------------------------------------------------
@@ -149,6 +150,11 @@ class Script:
       to stay where it started; an absent second arm is not).
     yaw_target_rad: ``(2,)`` object yaw about world z the gripper lines up with.
     align: ``(P, 2)`` bool, phases in which it does.
+    max_step_m: optional ``(P,)`` per-phase clip of the p1 step (m per control
+      step); None: the controller's ``max_step_m``.
+    hinge_rad: optional ``(P, 3)`` human hand only: wrist hinge targets (x, y,
+      z) per phase, approached at :data:`MAX_HINGE_STEP_RAD` per step; None:
+      the fixed ``hinge_rad`` given to :func:`hand_ctrl` (set at once).
   """
 
   target_world: jax.Array
@@ -157,6 +163,8 @@ class Script:
   active: jax.Array
   yaw_target_rad: jax.Array
   align: jax.Array
+  max_step_m: jax.Array | None = None
+  hinge_rad: jax.Array | None = None
 
 
 def _arm_phases(plan: ArmPlan, p1_world, obj_pos, table_z):
@@ -266,6 +274,13 @@ def yaw_error_rad(R_world: jax.Array, yaw_target_rad: jax.Array) -> jax.Array:
   return (e + jnp.pi / 4) % (jnp.pi / 2) - jnp.pi / 4
 
 
+def step_limit_m(script: Script, phase: jax.Array, default_m: float) -> jax.Array:
+  """``()`` the p1 step clip in force in ``phase``: the script's own, else ``default_m``."""
+  if script.max_step_m is None:
+    return jnp.asarray(default_m)
+  return script.max_step_m[phase]
+
+
 def clipped_step(p_world: jax.Array, target_world: jax.Array, max_step_m: float,
                  gain: float = DEFAULT_GAIN) -> jax.Array:
   """``(*, 3)`` ``gain * (target - p)``, its norm clipped to ``max_step_m``."""
@@ -294,9 +309,9 @@ def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.
     T_world_cam: ``(4, 4)`` the camera whose frame ``g`` is expressed in.
   """
   target, gamma = targets_at(script, t)
-  dp_world = clipped_step(p1_world, target, max_step_m)  # (2, 3)
-  dp_cam = dp_world @ T_world_cam[:3, :3]  # R_world_camᵀ Δp per row
   phase = phase_at(script, t)
+  dp_world = clipped_step(p1_world, target, step_limit_m(script, phase, max_step_m))  # (2, 3)
+  dp_cam = dp_world @ T_world_cam[:3, :3]  # R_world_camᵀ Δp per row
   e = jax.vmap(yaw_error_rad)(R_world, script.yaw_target_rad)  # (2,)
   w_z = jnp.where(script.align[phase], jnp.clip(DEFAULT_GAIN * e, -MAX_YAW_STEP_RAD, MAX_YAW_STEP_RAD), 0.0)
   dpsi = (w_z * T_world_cam[2, 2]).astype(dp_cam.dtype)  # z · a, a = T_world_cam[:3, 2]
@@ -413,14 +428,21 @@ def hand_ctrl(acts: HandActuators, script: Script, t: jax.Array, ctrl: jax.Array
   Args:
     ctrl: ``(nu,)`` targets in force (``EnvState.ctrl``).
     p1_world: ``(3,)`` the hand's grasp anchor now (:func:`hand_anchors`).
-    hinge_rad: ``(3,)`` wrist hinge targets (the plan's ``hand_hinge_rad``).
+    hinge_rad: ``(3,)`` wrist hinge targets (the plan's ``hand_hinge_rad``), used
+      when the script has no ``hinge_rad`` of its own.
   """
   target, gamma = targets_at(script, t)
-  dp_world = clipped_step(p1_world, target[0], max_step_m)
+  phase = phase_at(script, t)
+  dp_world = clipped_step(p1_world, target[0], step_limit_m(script, phase, max_step_m))
   d_slide = jnp.linalg.solve(jnp.asarray(acts.slide_axes_world, dp_world.dtype), dp_world)
   ctrl = jnp.asarray(ctrl)
   ctrl = ctrl.at[acts.slide_act].add(d_slide.astype(ctrl.dtype) * script.active[0])
-  ctrl = ctrl.at[acts.hinge_act].set(jnp.asarray(hinge_rad, ctrl.dtype))
+  if script.hinge_rad is None:
+    ctrl = ctrl.at[acts.hinge_act].set(jnp.asarray(hinge_rad, ctrl.dtype))
+  else:  # rate-limited towards the phase's targets (a jump would swing p1 about the wrist)
+    now = ctrl[acts.hinge_act]
+    step = jnp.clip(jnp.asarray(script.hinge_rad[phase], ctrl.dtype) - now, -MAX_HINGE_STEP_RAD, MAX_HINGE_STEP_RAD)
+    ctrl = ctrl.at[acts.hinge_act].set(now + step)
   return ctrl.at[acts.finger_act].set(((1.0 - gamma[0]) * acts.finger_curl_rad).astype(ctrl.dtype))
 
 
