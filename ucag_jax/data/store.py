@@ -1,0 +1,618 @@
+"""The on-disk episode store: HDF5 shards plus one JSON index.
+
+Layout of a dataset root::
+
+  <root>/
+    index.json            the index (below); the only file readers trust first
+    shard_00000.h5        several episodes each
+    shard_00001.h5
+    ...
+
+A shard is an HDF5 file (h5py) with root attributes ``format`` (=
+:data:`FORMAT_NAME`) and ``version`` (= :data:`FORMAT_VERSION`) and one group
+per episode, ``episodes/<key>/`` (``key`` is ``00000``, ``00001``, ... in
+write order). An episode group holds one dataset per array of the
+:class:`~ucag_jax.data.schema.Episode` that is present (absent optional arrays
+are simply missing), named exactly like the field, with the field's dtype and
+shape (:data:`~ucag_jax.data.schema.EPISODE_SHAPES`; bools as HDF5 bool enums,
+``base_valid`` / ``J_valid`` as scalar datasets). Images (``rgb``,
+``depth_m``) are chunked one frame per chunk, so a frame range reads only its
+own chunks; they and every other array of at least 1 kB are gzip-compressed
+(level 4, byte shuffle). The episode's :class:`~ucag_jax.data.schema.EpisodeMeta`
+is the group attribute ``meta``, a JSON object with the dataclass's fields.
+
+``index.json`` is::
+
+  {"format": "ucag-episode-store", "version": 1,
+   "shards": [{"file": "shard_00000.h5", "size": <bytes>, "sha256": "<hex>",
+               "n_episodes": 3,
+               "episodes": [{"id": "shard_00000/00000", "shard": "shard_00000.h5",
+                             "key": "00000", "embodiment": "panda", "domain": "single_arm",
+                             "task": "pick_cube", "instruction": "...", "source": "sim",
+                             "length": 120, "fps": 20.0, "n_views": 2, "image_size": 64,
+                             "has_rgb": true, "has_depth": true, "has_qpos": true,
+                             "has_commands": true, "has_J": true, "has_keypoints": false,
+                             "success": true}, ...]}, ...]}
+
+Writing is atomic: :func:`write_shard` validates each episode while it
+writes a temporary file in the same folder, renames it over the final name
+(``os.replace``) only when every episode was written, and then rewrites the
+index the same way (under a lock file, so parallel writers cannot lose each
+other's entries). A crash leaves either the old state or the new one, never a
+half shard under a real name; a shard on disk but not in the index is an
+orphan that :func:`shard_complete` reports as incomplete, so resumable
+generation simply writes it again.
+
+Reading: :func:`open_dataset` checks every shard the index lists (the file
+exists, its size and SHA-256 match, it opens, its episodes match the index,
+and with ``check="full"`` every episode validates). A shard that fails is
+skipped, named in a ``warnings.warn`` and in :attr:`Dataset.report` with the
+reason; readers never crash on a corrupt shard. :meth:`Dataset.read` returns
+a validated :class:`Episode`, optionally for a frame range only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import os
+import pathlib
+import re
+import uuid
+import warnings
+from typing import Iterator, Optional, Sequence, Union
+
+import h5py
+import numpy as np
+
+from ucag_jax.data import schema
+
+FORMAT_NAME = "ucag-episode-store"
+FORMAT_VERSION = 1
+INDEX_FILE = "index.json"
+_LOCK_FILE = ".index.lock"
+_SHARD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*\.h5$")
+_IMAGE_FIELDS = ("rgb", "depth_m")
+_COMPRESS_MIN_BYTES = 1024
+_CHECKS = ("size", "hash", "full")
+
+PathLike = Union[str, os.PathLike]
+
+
+class StoreError(RuntimeError):
+  """A store file cannot be used (the message names the file and what is wrong)."""
+
+
+def shard_name(i: int) -> str:
+  """The conventional name of shard ``i``: ``shard_00000.h5``."""
+  return f"shard_{int(i):05d}.h5"
+
+
+# ---- index entries ------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class EpisodeEntry:
+  """One episode as the index describes it (enough to select and count without opening shards)."""
+
+  id: str
+  shard: str
+  key: str
+  embodiment: str
+  domain: str
+  task: str
+  instruction: str
+  source: str
+  length: int
+  fps: float
+  n_views: int
+  image_size: int
+  has_rgb: bool
+  has_depth: bool
+  has_qpos: bool
+  has_commands: bool
+  has_J: bool
+  has_keypoints: bool
+  success: bool
+
+  def to_json(self) -> dict:
+    return dataclasses.asdict(self)
+
+  @classmethod
+  def from_json(cls, d: dict) -> "EpisodeEntry":
+    names = [f.name for f in dataclasses.fields(cls)]
+    missing = [n for n in names if n not in d]
+    if missing:
+      raise StoreError(f"index entry {d.get('id', '?')!r} lacks {missing}")
+    return cls(**{n: d[n] for n in names})
+
+
+def episode_entry(ep: schema.Episode, shard: str, key: str) -> EpisodeEntry:
+  """The index entry of ``ep`` stored as ``episodes/<key>`` of ``shard``."""
+  m = ep.meta
+  return EpisodeEntry(
+      id=f"{pathlib.Path(shard).stem}/{key}", shard=shard, key=key, embodiment=m.embodiment,
+      domain=m.domain, task=m.task, instruction=m.instruction, source=m.source, length=ep.length,
+      fps=float(m.fps), n_views=ep.n_views, image_size=int(m.image_size), has_rgb=ep.rgb is not None,
+      has_depth=ep.depth_m is not None, has_qpos=ep.qpos is not None,
+      has_commands=bool(np.any(ep.command_mask)), has_J=bool(ep.J_valid),
+      has_keypoints=ep.keypoints_cam is not None, success=bool(m.success))
+
+
+@dataclasses.dataclass(frozen=True)
+class ShardInfo:
+  """What the index records about one shard."""
+
+  file: str
+  size: int
+  sha256: str
+  n_episodes: int
+  episodes: tuple[EpisodeEntry, ...]
+
+  def to_json(self) -> dict:
+    return {"file": self.file, "size": self.size, "sha256": self.sha256,
+            "n_episodes": self.n_episodes, "episodes": [e.to_json() for e in self.episodes]}
+
+  @classmethod
+  def from_json(cls, d: dict) -> "ShardInfo":
+    try:
+      eps = tuple(EpisodeEntry.from_json(e) for e in d["episodes"])
+      return cls(file=str(d["file"]), size=int(d["size"]), sha256=str(d["sha256"]),
+                 n_episodes=int(d["n_episodes"]), episodes=eps)
+    except (KeyError, TypeError, ValueError) as e:
+      raise StoreError(f"index entry of shard {d.get('file', '?') if isinstance(d, dict) else d!r} "
+                       f"is malformed: {e}") from None
+
+
+# ---- index file ---------------------------------------------------------------------------------
+def _index_path(root: pathlib.Path) -> pathlib.Path:
+  return root / INDEX_FILE
+
+
+def read_index(root: PathLike) -> dict[str, ShardInfo]:
+  """The shards the index lists, by file name (empty when there is no index yet).
+
+  Raises :class:`StoreError` if ``index.json`` exists but is not a valid index
+  (rebuild it from the shards with :func:`rebuild_index`).
+  """
+  path = _index_path(pathlib.Path(root))
+  if not path.exists():
+    return {}
+  try:
+    d = json.loads(path.read_text())
+  except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    raise StoreError(f"{path} is not readable JSON ({e}); rebuild it from the shards with "
+                     "ucag_jax.data.store.rebuild_index(root)") from None
+  if not isinstance(d, dict) or d.get("format") != FORMAT_NAME:
+    raise StoreError(f"{path} is not a {FORMAT_NAME} index (format={d.get('format') if isinstance(d, dict) else None!r})")
+  if d.get("version") != FORMAT_VERSION:
+    raise StoreError(f"{path} has format version {d.get('version')!r}; this reader knows version "
+                     f"{FORMAT_VERSION}")
+  shards = [ShardInfo.from_json(s) for s in d.get("shards", [])]
+  return {s.file: s for s in shards}
+
+
+def _write_json_atomic(path: pathlib.Path, obj) -> None:
+  tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+  try:
+    with open(tmp, "w") as f:
+      json.dump(obj, f, indent=1)
+      f.flush()
+      os.fsync(f.fileno())
+    os.replace(tmp, path)
+  except BaseException:
+    with contextlib.suppress(OSError):
+      tmp.unlink()
+    raise
+  _fsync_dir(path.parent)
+
+
+def _write_index(root: pathlib.Path, shards: dict[str, ShardInfo]) -> None:
+  _write_json_atomic(_index_path(root), {
+      "format": FORMAT_NAME, "version": FORMAT_VERSION,
+      "shards": [shards[k].to_json() for k in sorted(shards)]})
+
+
+@contextlib.contextmanager
+def _index_lock(root: pathlib.Path):
+  """An exclusive lock on the index (fcntl where available, no-op elsewhere)."""
+  try:
+    import fcntl
+  except ImportError:  # pragma: no cover - non-POSIX
+    yield
+    return
+  with open(root / _LOCK_FILE, "a+") as f:
+    fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+    try:
+      yield
+    finally:
+      fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def _fsync_dir(path: pathlib.Path) -> None:
+  with contextlib.suppress(OSError, AttributeError):
+    fd = os.open(path, os.O_RDONLY)
+    try:
+      os.fsync(fd)
+    finally:
+      os.close(fd)
+
+
+def _sha256(path: pathlib.Path) -> str:
+  h = hashlib.sha256()
+  with open(path, "rb") as f:
+    for block in iter(lambda: f.read(1 << 20), b""):
+      h.update(block)
+  return h.hexdigest()
+
+
+# ---- writing ------------------------------------------------------------------------------------
+def _meta_json(meta: schema.EpisodeMeta) -> str:
+  return json.dumps(dataclasses.asdict(meta))
+
+
+def _meta_from_json(text) -> schema.EpisodeMeta:
+  d = json.loads(text)
+  fields = {f.name: f for f in dataclasses.fields(schema.EpisodeMeta)}
+  unknown = set(d) - set(fields)
+  if unknown:
+    raise StoreError(f"episode meta has unknown fields {sorted(unknown)}")
+  for k in ("paraphrases", "camera_names"):
+    if k in d:
+      d[k] = tuple(d[k])
+  return schema.EpisodeMeta(**d)
+
+
+def _write_array(g: h5py.Group, name: str, arr: np.ndarray) -> None:
+  arr = np.asarray(arr)
+  kw = {}
+  if arr.ndim and arr.size and arr.nbytes >= _COMPRESS_MIN_BYTES:
+    kw = dict(compression="gzip", compression_opts=4, shuffle=True)
+    if name in _IMAGE_FIELDS:
+      kw["chunks"] = (1,) + arr.shape[1:]  # one frame per chunk: frame ranges read only their chunks
+    else:
+      kw["chunks"] = True
+  g.create_dataset(name, data=arr, **kw)
+
+
+def _write_episode(g: h5py.Group, ep: schema.Episode) -> None:
+  g.attrs["meta"] = _meta_json(ep.meta)
+  for name, arr in ep.arrays().items():
+    _write_array(g, name, arr)
+
+
+def write_shard(root: PathLike, shard_name: str, episodes: Sequence[schema.Episode], *,
+                overwrite: bool = False) -> ShardInfo:
+  """Write ``episodes`` as one shard and add it to the index, atomically.
+
+  Each episode is validated (:func:`~ucag_jax.data.schema.validate_episode`)
+  as it is written into ``<root>/.<shard_name>.<pid>.<rand>.tmp``; only when
+  all were written is the file fsync'ed and renamed to ``<root>/<shard_name>``,
+  and then ``index.json`` is rewritten (temp file + rename, under a lock).
+  If anything fails, the temp file is removed and the exception propagates:
+  no partial shard and no index change.
+
+  Args:
+    root: dataset root (created if missing).
+    shard_name: a plain file name ending in ``.h5`` (see :func:`shard_name`).
+    episodes: one or more episodes (any iterable; consumed once).
+    overwrite: replace a shard the index already lists as complete.
+
+  Returns:
+    the shard's :class:`ShardInfo` as recorded in the index.
+  """
+  if not isinstance(shard_name, str) or not _SHARD_NAME.match(shard_name):
+    raise ValueError(f"shard name {shard_name!r} must be a plain file name ending in .h5 "
+                     "(letters, digits, '_', '-', '.'), e.g. shard_name(0) = 'shard_00000.h5'")
+  root = pathlib.Path(root)
+  root.mkdir(parents=True, exist_ok=True)
+  if not overwrite and shard_complete(root, shard_name):
+    raise FileExistsError(f"{root / shard_name} is already a complete shard of the index; pass "
+                          "overwrite=True to replace it (or check shard_complete first to resume)")
+  tmp = root / f".{shard_name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
+  entries = []
+  try:
+    with h5py.File(tmp, "w") as f:
+      f.attrs["format"] = FORMAT_NAME
+      f.attrs["version"] = FORMAT_VERSION
+      grp = f.create_group("episodes")
+      for i, ep in enumerate(episodes):
+        if not isinstance(ep, schema.Episode):
+          raise TypeError(f"{shard_name} item {i}: expected a schema.Episode, got {type(ep).__name__}")
+        key = f"{i:05d}"
+        schema.validate_episode(ep, where=f"{shard_name} episode {i}")
+        _write_episode(grp.create_group(key), ep)
+        entries.append(episode_entry(ep, shard_name, key))
+      if not entries:
+        raise ValueError(f"{shard_name}: no episodes to write (a shard holds at least one)")
+      f.attrs["n_episodes"] = len(entries)
+    with open(tmp, "rb+") as f:
+      os.fsync(f.fileno())
+    info = ShardInfo(file=shard_name, size=tmp.stat().st_size, sha256=_sha256(tmp),
+                     n_episodes=len(entries), episodes=tuple(entries))
+    os.replace(tmp, root / shard_name)
+  except BaseException:
+    with contextlib.suppress(OSError):
+      tmp.unlink()
+    raise
+  _fsync_dir(root)
+  with _index_lock(root):
+    shards = read_index(root)
+    shards[shard_name] = info
+    _write_index(root, shards)
+  return info
+
+
+def shard_complete(root: PathLike, shard_name: str, verify_hash: bool = False) -> bool:
+  """Whether ``shard_name`` is written and indexed (for resumable generation).
+
+  True iff the index lists the shard and the file exists with the recorded
+  size (and, with ``verify_hash``, the recorded SHA-256). An unreadable index
+  counts as "nothing complete".
+  """
+  root = pathlib.Path(root)
+  try:
+    info = read_index(root).get(shard_name)
+  except StoreError:
+    return False
+  path = root / shard_name
+  if info is None or not path.is_file() or path.stat().st_size != info.size:
+    return False
+  return not verify_hash or _sha256(path) == info.sha256
+
+
+# ---- reading ------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class StoreReport:
+  """What opening a dataset found.
+
+  Attributes:
+    root: the dataset root.
+    n_shards: shards the index lists.
+    n_episodes: episodes of the shards that passed the checks.
+    skipped: ``(shard file, reason)`` of each shard that was skipped.
+    orphans: ``*.h5`` files in the root that the index does not list.
+    bad_episodes: ``(episode id, reason)`` of episodes that failed to read later.
+  """
+
+  root: str
+  n_shards: int = 0
+  n_episodes: int = 0
+  skipped: list = dataclasses.field(default_factory=list)
+  orphans: list = dataclasses.field(default_factory=list)
+  bad_episodes: list = dataclasses.field(default_factory=list)
+
+  @property
+  def n_skipped(self) -> int:
+    return len(self.skipped)
+
+  @property
+  def skipped_names(self) -> list[str]:
+    return [n for n, _ in self.skipped]
+
+  def summary(self) -> str:
+    lines = [f"{self.root}: {self.n_shards - self.n_skipped}/{self.n_shards} shards ok, "
+             f"{self.n_episodes} episodes"]
+    lines += [f"  skipped shard {n}: {r}" for n, r in self.skipped]
+    lines += [f"  orphan (not in index): {n}" for n in self.orphans]
+    lines += [f"  unreadable episode {n}: {r}" for n, r in self.bad_episodes]
+    return "\n".join(lines)
+
+
+def _check_shard(path: pathlib.Path, info: ShardInfo, check: str) -> Optional[str]:
+  """None if the shard passes ``check``, else the reason it does not."""
+  if not path.is_file():
+    return "file is missing"
+  size = path.stat().st_size
+  if size != info.size:
+    return f"size {size} bytes does not match the index ({info.size}); truncated or rewritten"
+  if check in ("hash", "full") and _sha256(path) != info.sha256:
+    return "SHA-256 does not match the index (bytes changed since it was written)"
+  try:
+    with h5py.File(path, "r") as f:
+      if f.attrs.get("format") != FORMAT_NAME:
+        return f"not a {FORMAT_NAME} shard (format attribute {f.attrs.get('format')!r})"
+      keys = sorted(f["episodes"].keys())
+      want = sorted(e.key for e in info.episodes)
+      if keys != want or len(keys) != info.n_episodes:
+        return f"index mismatch: shard holds episodes {keys}, index lists {want}"
+      for e in info.episodes:
+        g = f["episodes"][e.key]
+        meta = _meta_from_json(g.attrs["meta"])
+        T = g["proprio"].shape[0]
+        if T != e.length or meta.embodiment != e.embodiment or meta.task != e.task:
+          return (f"index mismatch in episode {e.key}: shard has embodiment={meta.embodiment!r} "
+                  f"task={meta.task!r} length={T}, index says {e.embodiment!r} {e.task!r} {e.length}")
+    if check == "full":
+      for e in info.episodes:
+        _read_episode(path, e, None, True)
+  except StoreError as err:
+    return str(err)
+  except Exception as err:  # corrupt HDF5 raises OSError, KeyError, ValueError, ...
+    return f"unreadable: {type(err).__name__}: {err}"
+  return None
+
+
+def _read_episode(path: pathlib.Path, entry: EpisodeEntry, frames: Optional[slice],
+                  images: bool) -> schema.Episode:
+  where = f"{path.name} episode {entry.key}"
+  try:
+    with h5py.File(path, "r") as f:
+      g = f["episodes"][entry.key]
+      meta = _meta_from_json(g.attrs["meta"])
+      kw = {}
+      for fld in dataclasses.fields(schema.Episode):
+        name = fld.name
+        if name == "meta":
+          continue
+        if name not in g or (not images and name in _IMAGE_FIELDS):
+          if fld.default is dataclasses.MISSING:
+            raise StoreError(f"{where}: required array {name!r} is missing")
+          continue
+        d = g[name]
+        if frames is not None and schema.EPISODE_SHAPES[name][:1] == ("T",):
+          kw[name] = d[frames]
+        else:
+          kw[name] = d[()]
+        if name in schema.BOOL_FIELDS:
+          kw[name] = np.asarray(kw[name], bool)
+        else:
+          kw[name] = np.asarray(kw[name])
+  except StoreError:
+    raise
+  except Exception as err:
+    raise StoreError(f"{where}: unreadable ({type(err).__name__}: {err})") from None
+  try:
+    return schema.validate_episode(schema.Episode(meta=meta, **kw), where=where)
+  except (schema.EpisodeError, TypeError) as err:
+    raise StoreError(str(err)) from None
+
+
+class Dataset:
+  """An opened store: the usable episodes' index entries and a reader.
+
+  Attributes:
+    root: the dataset root.
+    shards: ``{file: ShardInfo}`` of the shards that passed the checks.
+    episodes: the :class:`EpisodeEntry` of every usable episode, in shard order.
+    report: the :class:`StoreReport` (skipped shards with reasons, orphans, ...).
+  """
+
+  def __init__(self, root: pathlib.Path, shards: dict[str, ShardInfo], report: StoreReport):
+    self.root = root
+    self.shards = shards
+    self.episodes: list[EpisodeEntry] = [e for k in sorted(shards) for e in shards[k].episodes]
+    self.report = report
+
+  def __len__(self) -> int:
+    return len(self.episodes)
+
+  @property
+  def n_frames(self) -> int:
+    return sum(e.length for e in self.episodes)
+
+  @property
+  def hours(self) -> float:
+    """Total duration (frames / fps summed over episodes) in hours."""
+    return sum(e.length / e.fps for e in self.episodes if e.fps > 0) / 3600.0
+
+  def read(self, entry: Union[EpisodeEntry, str, int], frames: Optional[slice] = None,
+           images: bool = True) -> schema.Episode:
+    """One validated episode.
+
+    Args:
+      entry: an :class:`EpisodeEntry` of :attr:`episodes`, its ``id``, or its
+        position in :attr:`episodes`.
+      frames: a ``slice`` of frames to read (every ``(T, ...)`` array is
+        sliced, images read only their chunks); None for all.
+      images: False skips ``rgb`` and ``depth_m`` (returned as None).
+
+    Raises:
+      StoreError: the episode cannot be read or does not validate (the shard
+        passed the open-time checks but is damaged; ``check="full"`` at
+        open time finds this up front).
+    """
+    entry = self._entry(entry)
+    if frames is not None and not isinstance(frames, slice):
+      raise TypeError(f"frames must be a slice (e.g. slice(10, 40)), got {type(frames).__name__}")
+    if frames is not None and len(range(*frames.indices(entry.length))) == 0:
+      raise ValueError(f"frames {frames} selects no frame of {entry.id} (length {entry.length})")
+    return _read_episode(self.root / entry.shard, entry, frames, images)
+
+  def __iter__(self) -> Iterator[schema.Episode]:
+    """Every readable episode; an unreadable one is skipped, warned about and recorded in the report."""
+    for e in self.episodes:
+      try:
+        yield self.read(e)
+      except StoreError as err:
+        self.report.bad_episodes.append((e.id, str(err)))
+        warnings.warn(f"skipping episode {e.id}: {err}", stacklevel=2)
+
+  def _entry(self, entry) -> EpisodeEntry:
+    if isinstance(entry, EpisodeEntry):
+      return entry
+    if isinstance(entry, (int, np.integer)):
+      return self.episodes[int(entry)]
+    for e in self.episodes:
+      if e.id == entry:
+        return e
+    raise KeyError(f"no usable episode with id {entry!r} in {self.root} "
+                   f"({len(self.episodes)} episodes; skipped shards: {self.report.skipped_names})")
+
+
+def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
+  """Open a store, checking each indexed shard and skipping the ones that fail.
+
+  Args:
+    root: the dataset root (with ``index.json``).
+    check: ``"size"`` (file exists with the indexed size, opens, episodes match
+      the index), ``"hash"`` (also the SHA-256; default), or ``"full"`` (also
+      read and validate every episode).
+
+  Returns:
+    a :class:`Dataset`; skipped shards are named in a warning and in
+    ``dataset.report.skipped`` with the reason.
+  """
+  if check not in _CHECKS:
+    raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
+  root = pathlib.Path(root)
+  if not root.is_dir():
+    raise StoreError(f"dataset root {root} is not a directory")
+  if not _index_path(root).exists():
+    h5 = sorted(p.name for p in root.glob("*.h5"))
+    hint = (f"; it has {len(h5)} shard files: rebuild the index with "
+            "ucag_jax.data.store.rebuild_index(root)") if h5 else ""
+    raise StoreError(f"{root} has no {INDEX_FILE}{hint}")
+  index = read_index(root)
+  report = StoreReport(root=str(root), n_shards=len(index))
+  ok: dict[str, ShardInfo] = {}
+  for name in sorted(index):
+    reason = _check_shard(root / name, index[name], check)
+    if reason is None:
+      ok[name] = index[name]
+    else:
+      report.skipped.append((name, reason))
+      warnings.warn(f"skipping shard {root / name}: {reason}", stacklevel=2)
+  report.orphans = sorted(p.name for p in root.glob("*.h5") if p.name not in index)
+  if report.orphans:
+    warnings.warn(f"{root}: shard files not in the index (unfinished writes?): {report.orphans}",
+                  stacklevel=2)
+  report.n_episodes = sum(s.n_episodes for s in ok.values())
+  return Dataset(root, ok, report)
+
+
+def rebuild_index(root: PathLike) -> StoreReport:
+  """Rewrite ``index.json`` from the ``*.h5`` shards in ``root`` (corrupt ones are left out).
+
+  Use when the index is lost or damaged, or to adopt orphan shards. Every
+  episode is read and validated; a shard with any failure is skipped and
+  named in the returned report and in a warning.
+  """
+  root = pathlib.Path(root)
+  report = StoreReport(root=str(root))
+  shards: dict[str, ShardInfo] = {}
+  for path in sorted(root.glob("*.h5")):
+    report.n_shards += 1
+    try:
+      with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != FORMAT_NAME:
+          raise StoreError(f"not a {FORMAT_NAME} shard")
+        keys = sorted(f["episodes"].keys())
+      entries = []
+      for key in keys:
+        stub = EpisodeEntry(id="", shard=path.name, key=key, embodiment="", domain="", task="",
+                            instruction="", source="", length=0, fps=0.0, n_views=0, image_size=0,
+                            has_rgb=False, has_depth=False, has_qpos=False, has_commands=False,
+                            has_J=False, has_keypoints=False, success=False)
+        entries.append(episode_entry(_read_episode(path, stub, None, True), path.name, key))
+      if not entries:
+        raise StoreError("no episodes")
+      shards[path.name] = ShardInfo(file=path.name, size=path.stat().st_size, sha256=_sha256(path),
+                                    n_episodes=len(entries), episodes=tuple(entries))
+    except Exception as err:
+      report.skipped.append((path.name, f"{type(err).__name__}: {err}"))
+      warnings.warn(f"rebuild_index: leaving out {path}: {err}", stacklevel=2)
+  with _index_lock(root):
+    _write_index(root, shards)
+  report.n_episodes = sum(s.n_episodes for s in shards.values())
+  return report
