@@ -171,3 +171,11 @@ def test_resumable_generation(tmp_path):
   ds = store.open_dataset(tmp_path, check="full")
   assert len(ds) == 4 and ds.episodes[0].length == 6 and ds.report.n_skipped == 0
   assert ds.hours == pytest.approx((6 + 5 * 3) / 20.0 / 3600.0)
+
+
+def test_empty_root_is_an_empty_dataset(tmp_path):
+  with pytest.warns(UserWarning, match="no shards yet"):
+    ds = store.open_dataset(tmp_path)
+  assert len(ds) == 0 and ds.skipped == [] and ds.hours == 0.0
+  with pytest.raises(store.StoreError, match="not a directory"):
+    store.open_dataset(tmp_path / "missing")

@@ -488,6 +488,11 @@ class Dataset:
     return len(self.episodes)
 
   @property
+  def skipped(self) -> list[tuple[str, str]]:
+    """``(shard file, reason)`` of each skipped shard (same as ``report.skipped``)."""
+    return self.report.skipped
+
+  @property
   def n_frames(self) -> int:
     return sum(e.length for e in self.episodes)
 
@@ -560,9 +565,10 @@ def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
     raise StoreError(f"dataset root {root} is not a directory")
   if not _index_path(root).exists():
     h5 = sorted(p.name for p in root.glob("*.h5"))
-    hint = (f"; it has {len(h5)} shard files: rebuild the index with "
-            "ucag_jax.data.store.rebuild_index(root)") if h5 else ""
-    raise StoreError(f"{root} has no {INDEX_FILE}{hint}")
+    if h5:
+      raise StoreError(f"{root} has no {INDEX_FILE} but {len(h5)} shard files: rebuild the index "
+                       "with ucag_jax.data.store.rebuild_index(root)")
+    warnings.warn(f"{root} holds no shards yet (no {INDEX_FILE}): an empty dataset", stacklevel=2)
   index = read_index(root)
   report = StoreReport(root=str(root), n_shards=len(index))
   ok: dict[str, ShardInfo] = {}
