@@ -155,6 +155,10 @@ class Script:
     hinge_rad: optional ``(P, 3)`` human hand only: wrist hinge targets (x, y,
       z) per phase, approached at :data:`MAX_HINGE_STEP_RAD` per step; None:
       the fixed ``hinge_rad`` given to :func:`hand_ctrl` (set at once).
+    yaw_period_rad: optional ``(2,)`` symmetry period of each object's yaw:
+      the gripper's closing axis (its frame's x) lines up with the yaw target
+      modulo this (pi: an elongated object, grasped across). None: a square
+      footprint (:func:`yaw_error_rad`).
   """
 
   target_world: jax.Array
@@ -165,6 +169,7 @@ class Script:
   align: jax.Array
   max_step_m: jax.Array | None = None
   hinge_rad: jax.Array | None = None
+  yaw_period_rad: jax.Array | None = None
 
 
 def _arm_phases(plan: ArmPlan, p1_world, obj_pos, table_z):
@@ -281,6 +286,21 @@ def step_limit_m(script: Script, phase: jax.Array, default_m: float) -> jax.Arra
   return script.max_step_m[phase]
 
 
+def axis_yaw_error_rad(R_world: jax.Array, yaw_target_rad: jax.Array, period_rad: jax.Array) -> jax.Array:
+  """Rotation about world z that turns the frame's x axis to ``yaw_target_rad`` modulo ``period_rad``.
+
+  Args:
+    R_world: ``(3, 3)`` the manipulator frame (x: a gripper's closing direction).
+    yaw_target_rad: ``()`` wanted yaw of that axis.
+    period_rad: ``()`` the target's symmetry (pi for an axis without sign).
+
+  Returns:
+    ``()`` in ``[-period/2, period/2)``.
+  """
+  e = yaw_target_rad - geometry.safe_atan2(R_world[1, 0], R_world[0, 0])
+  return (e + 0.5 * period_rad) % period_rad - 0.5 * period_rad
+
+
 def clipped_step(p_world: jax.Array, target_world: jax.Array, max_step_m: float,
                  gain: float = DEFAULT_GAIN) -> jax.Array:
   """``(*, 3)`` ``gain * (target - p)``, its norm clipped to ``max_step_m``."""
@@ -312,7 +332,10 @@ def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.
   phase = phase_at(script, t)
   dp_world = clipped_step(p1_world, target, step_limit_m(script, phase, max_step_m))  # (2, 3)
   dp_cam = dp_world @ T_world_cam[:3, :3]  # R_world_camᵀ Δp per row
-  e = jax.vmap(yaw_error_rad)(R_world, script.yaw_target_rad)  # (2,)
+  if script.yaw_period_rad is None:
+    e = jax.vmap(yaw_error_rad)(R_world, script.yaw_target_rad)  # (2,)
+  else:
+    e = jax.vmap(axis_yaw_error_rad)(R_world, script.yaw_target_rad, script.yaw_period_rad)
   w_z = jnp.where(script.align[phase], jnp.clip(DEFAULT_GAIN * e, -MAX_YAW_STEP_RAD, MAX_YAW_STEP_RAD), 0.0)
   dpsi = (w_z * T_world_cam[2, 2]).astype(dp_cam.dtype)  # z · a, a = T_world_cam[:3, 2]
   arm = layout.pack_arm(dp_cam, dp_cam, jnp.sin(dpsi), jnp.cos(dpsi), gamma.astype(dp_cam.dtype))  # (2, 10)
