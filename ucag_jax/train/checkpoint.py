@@ -1,0 +1,448 @@
+"""Checkpoints: one self-describing ``.npz`` file per saved step.
+
+Format (version 1). A checkpoint is a single zip file ``step_<8 digits>.npz``
+(``numpy.savez``) holding
+
+* one array per pytree leaf, keyed by its path: ``params/backbone/w``,
+  ``opt_state/[2]/inner_states/action/.../mu/action_head/w`` (sequence
+  indices as ``[i]``), ``key``;
+* ``__meta__``: UTF-8 JSON (a uint8 array) with the format version, step,
+  the run's config, the data statistics, whether it is params-only, and for
+  every leaf its path, shape, dtype and stored dtype.
+
+Why this format: it needs nothing but numpy (orbax-checkpoint does come in
+through brax, but its async, multi-file, tensorstore-backed layout is more
+machinery than a single-host research run needs, and its on-disk format
+follows orbax's version); one file is atomic with one ``os.replace`` (write
+``.step_*.npz.tmp.<pid>``, fsync, rename), so a crash never leaves a half
+checkpoint under a real name; zip members carry CRC-32s, so truncation and bit
+rot are detected on load; the leaves are readable from any language with a zip
+and ``.npy`` reader; and the JSON makes a checkpoint self-describing (no
+pickle, nothing executed on load). bfloat16 has no ``.npy`` dtype, so such
+leaves are stored as their uint16 bit pattern and marked ``stored:
+"bfloat16"`` in the metadata.
+
+Restoring: :func:`restore` returns nested dicts / lists rebuilt from the
+paths when no template is given (enough for params), or fills the structure of
+``target_like`` (a :class:`~ucag_jax.train.loop.TrainState` or a dict with
+``params`` / ``opt_state`` / ``key``), checking every shape, and casting each
+leaf to the template's dtype (so a bfloat16 shipping checkpoint loads back as
+float32). Without a template, bfloat16-stored leaves come back in their
+original dtype (float32).
+
+Shipping: :func:`export_params` writes params only, in bfloat16 (half the
+bytes; the reference checkpoint of the evaluation issue must stay < 16 MB).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import re
+import time
+import zipfile
+from typing import Any, Mapping, Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+import ml_dtypes
+import numpy as np
+
+FORMAT = "ucag-jax-checkpoint"
+VERSION = 1
+META_KEY = "__meta__"
+_NAME = re.compile(r"^step_(\d{8,})\.npz$")
+_SECTIONS = ("params", "opt_state", "key")
+
+
+class CheckpointError(RuntimeError):
+  """A checkpoint is missing, corrupt, or does not fit the state it is restored into."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Checkpoint:
+  """What :func:`restore` returns (host-side numpy leaves).
+
+  Attributes:
+    path: the file it was read from.
+    step: training step at which it was saved (the next step to run).
+    params: the parameter pytree.
+    opt_state: the optimiser state (None for params-only checkpoints).
+    key: the run's base PRNG key (None if not saved).
+    config: the run's config as saved (JSON dict).
+    data_stats: the loader's data statistics as saved.
+    extra: anything else the trainer stored (e.g. skipped-update counts).
+    params_only: True when only params were saved.
+  """
+
+  path: str
+  step: int
+  params: Any
+  opt_state: Any
+  key: Any
+  config: dict
+  data_stats: dict
+  extra: dict
+  params_only: bool
+
+
+# ----------------------------------------------------------------------------- paths
+
+
+def _key_str(k) -> str:
+  """One path component: dict keys and attribute names as is, sequence indices as ``[i]``."""
+  if isinstance(k, jax.tree_util.SequenceKey):
+    return f"[{k.idx}]"
+  for attr in ("key", "name"):
+    if hasattr(k, attr):
+      s = str(getattr(k, attr))
+      if "/" in s:
+        raise CheckpointError(f"pytree key {s!r} contains '/', which checkpoint paths use as separator")
+      return s
+  return str(k)
+
+
+def _flatten(tree: Any, prefix: str) -> list[tuple[str, Any]]:
+  leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+  return [("/".join([prefix] + [_key_str(k) for k in path]), x) for path, x in leaves]
+
+
+def _unflatten_paths(items: Mapping[str, np.ndarray]) -> Any:
+  """Nested dicts from ``a/b/c`` paths; a level of ``[i]`` components becomes a list."""
+  root: dict = {}
+  for path, x in items.items():
+    parts = path.split("/")
+    node = root
+    for p in parts[:-1]:
+      node = node.setdefault(p, {})
+    node[parts[-1]] = x
+
+  def listify(node):
+    if not isinstance(node, dict):
+      return node
+    node = {k: listify(v) for k, v in node.items()}
+    if node and all(re.fullmatch(r"\[\d+\]", k) for k in node):
+      return [node[f"[{i}]"] for i in range(len(node))]
+    return node
+
+  return listify(root)
+
+
+def step_path(ckpt_dir: str, step: int) -> str:
+  """``<ckpt_dir>/step_<step:08d>.npz``."""
+  return os.path.join(ckpt_dir, f"step_{int(step):08d}.npz")
+
+
+def all_checkpoints(ckpt_dir: str) -> list[tuple[int, str]]:
+  """``[(step, path), ...]`` of the finished checkpoints under ``ckpt_dir``, oldest first."""
+  if not os.path.isdir(ckpt_dir):
+    return []
+  out = []
+  for name in os.listdir(ckpt_dir):
+    m = _NAME.match(name)
+    if m:
+      out.append((int(m.group(1)), os.path.join(ckpt_dir, name)))
+  return sorted(out)
+
+
+def latest(ckpt_dir: str) -> Optional[str]:
+  """Path of the newest checkpoint under ``ckpt_dir``, or None (temp files never count)."""
+  ckpts = all_checkpoints(ckpt_dir)
+  return ckpts[-1][1] if ckpts else None
+
+
+def require_latest(ckpt_dir: str, hint: str = "") -> str:
+  """Like :func:`latest`, but raise :class:`CheckpointError` (with ``hint``) when there is none."""
+  path = latest(ckpt_dir)
+  if path is None:
+    raise CheckpointError(f"no checkpoint under {ckpt_dir}" + (f": {hint}" if hint else ""))
+  return path
+
+
+# ----------------------------------------------------------------------------- save
+
+
+def _host_array(x: Any) -> np.ndarray:
+  """A numpy copy of a leaf (a replicated global array is read from its local shard)."""
+  if isinstance(x, jax.Array):
+    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+      x = jax.random.key_data(x)
+    if not x.is_fully_addressable:
+      if not x.is_fully_replicated:
+        raise CheckpointError("cannot save an array sharded across hosts; replicate it first")
+      x = x.addressable_data(0)
+  return np.asarray(x)
+
+
+def _json_default(o):
+  if dataclasses.is_dataclass(o) and not isinstance(o, type):
+    return dataclasses.asdict(o)
+  if isinstance(o, (np.integer, np.floating, np.bool_)):
+    return o.item()
+  if isinstance(o, np.ndarray):
+    return o.tolist()
+  if isinstance(o, (set, frozenset)):
+    return sorted(o)
+  return repr(o)
+
+
+def _to_json(obj: Any) -> Any:
+  if obj is None:
+    return {}
+  if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+    obj = dataclasses.asdict(obj)
+  return json.loads(json.dumps(obj, default=_json_default))
+
+
+def _encode(params: Any, opt_state: Any, key: Any, *, step: int, config: Any,
+            data_stats: Optional[Mapping], extra: Optional[Mapping],
+            params_dtype: Any) -> dict[str, np.ndarray]:
+  """The arrays of one checkpoint file, ``__meta__`` included."""
+  sections = {"params": params, "opt_state": opt_state, "key": key}
+  arrays: dict[str, np.ndarray] = {}
+  leaves_meta: dict[str, dict] = {}
+  for sec, tree in sections.items():
+    if tree is None:
+      continue
+    for name, x in _flatten(tree, sec):
+      a = _host_array(x)
+      dtype = str(a.dtype)
+      if sec == "params" and params_dtype is not None and np.issubdtype(a.dtype, np.floating):
+        a = a.astype(params_dtype)
+      stored = str(a.dtype)
+      if a.dtype == ml_dtypes.bfloat16:
+        a = a.view(np.uint16)
+      elif a.dtype.kind == "V" or a.dtype == object:
+        raise CheckpointError(f"leaf {name} has dtype {a.dtype}, which cannot be stored")
+      arrays[name] = a
+      leaves_meta[name] = {"shape": list(a.shape), "dtype": dtype, "stored": stored}
+  meta = {
+      "format": FORMAT, "version": VERSION, "step": int(step), "time": time.time(),
+      "params_only": opt_state is None, "sections": [s for s, t in sections.items() if t is not None],
+      "config": _to_json(config), "data_stats": _to_json(data_stats), "extra": _to_json(extra),
+      "jax_version": jax.__version__, "leaves": leaves_meta,
+  }
+  arrays[META_KEY] = np.frombuffer(json.dumps(meta).encode("utf-8"), np.uint8)
+  return arrays
+
+
+def _write_atomic(path: str, arrays: Mapping[str, np.ndarray]) -> None:
+  """``np.savez`` to a temp file in the same directory, fsync, ``os.replace``."""
+  d = os.path.dirname(path) or "."
+  os.makedirs(d, exist_ok=True)
+  tmp = os.path.join(d, f".{os.path.basename(path)}.tmp.{os.getpid()}")
+  try:
+    with open(tmp, "wb") as f:
+      np.savez(f, **arrays)
+      f.flush()
+      os.fsync(f.fileno())
+    os.replace(tmp, path)
+  finally:
+    if os.path.exists(tmp):
+      os.remove(tmp)
+  try:  # make the rename itself durable
+    fd = os.open(d, os.O_RDONLY)
+    try:
+      os.fsync(fd)
+    finally:
+      os.close(fd)
+  except OSError:
+    pass
+
+
+def save(ckpt_dir: str, params: Any, *, step: int, opt_state: Any = None, key: Any = None,
+         config: Any = None, data_stats: Optional[Mapping] = None, extra: Optional[Mapping] = None,
+         keep: Optional[int] = 3, params_dtype: Any = None) -> str:
+  """Write ``step_<step>.npz`` under ``ckpt_dir`` atomically; drop all but the newest ``keep``.
+
+  Args:
+    ckpt_dir: directory (created if needed).
+    params: the parameter pytree.
+    step: the step the state is at (the next step to run).
+    opt_state: optimiser state; None writes a params-only checkpoint.
+    key: the run's base PRNG key (raw ``(2,)`` uint32 or a typed key).
+    config: the run's config (a dataclass or JSON-able mapping).
+    data_stats: the loader's statistics (JSON-able).
+    extra: other JSON-able facts (skipped-update count, stage, ...).
+    keep: how many checkpoints to keep (None keeps all).
+    params_dtype: cast floating params to this dtype (``jnp.bfloat16`` for
+      shipping); opt_state is never cast.
+
+  Returns:
+    The path written. In a multi-process run only process 0 writes (the
+    others return the same path without touching the disk).
+  """
+  path = step_path(ckpt_dir, step)
+  arrays = _encode(params, opt_state, key, step=step, config=config, data_stats=data_stats,
+                   extra=extra, params_dtype=params_dtype)
+  if jax.process_index() != 0:
+    return path
+  _write_atomic(path, arrays)
+  if keep is not None:
+    prune(ckpt_dir, keep)
+  return path
+
+
+def prune(ckpt_dir: str, keep: int) -> list[str]:
+  """Delete all but the newest ``keep`` checkpoints; return the deleted paths."""
+  if keep < 1:
+    raise ValueError(f"keep must be >= 1 (or None to keep all), got {keep}")
+  old = [p for _, p in all_checkpoints(ckpt_dir)[:-keep]]
+  for p in old:
+    os.remove(p)
+  return old
+
+
+def export_params(path: str, params: Any, *, step: int = 0, config: Any = None,
+                  data_stats: Optional[Mapping] = None, dtype: Any = jnp.bfloat16) -> str:
+  """Write a params-only checkpoint for shipping (bfloat16 by default) to ``path`` (``*.npz``).
+
+  :func:`restore` reads it back (as float32 by default). The file does not
+  count as a training checkpoint (:func:`latest` ignores names other than
+  ``step_*.npz``).
+  """
+  if not path.endswith(".npz"):
+    raise ValueError(f"export path must end in .npz, got {path!r}")
+  arrays = _encode(params, None, None, step=step, config=config, data_stats=data_stats,
+                   extra={"exported": True}, params_dtype=dtype)
+  if jax.process_index() == 0:
+    _write_atomic(path, arrays)
+  return path
+
+
+# ----------------------------------------------------------------------------- restore
+
+
+def _others(path: str) -> str:
+  d = os.path.dirname(path)
+  rest = [p for _, p in all_checkpoints(d) if os.path.abspath(p) != os.path.abspath(path)]
+  return (f"; other checkpoints there: {', '.join(os.path.basename(p) for p in rest)}" if rest
+          else "")
+
+
+def read_meta(path: str) -> dict:
+  """The JSON metadata of a checkpoint file (reads only that member)."""
+  try:
+    with zipfile.ZipFile(path) as z:
+      raw = z.read(META_KEY + ".npy")
+    meta = json.loads(np.load(io.BytesIO(raw)).tobytes().decode("utf-8"))
+  except FileNotFoundError:
+    raise CheckpointError(f"checkpoint {path} does not exist{_others(path)}") from None
+  except KeyError:
+    raise CheckpointError(f"{path} has no {META_KEY} entry: not a ucag-jax checkpoint") from None
+  except (zipfile.BadZipFile, ValueError, EOFError, OSError, UnicodeDecodeError) as e:
+    raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(e).__name__}: {e}); "
+                          f"delete it and resume from an older one{_others(path)}") from None
+  if meta.get("format") != FORMAT:
+    raise CheckpointError(f"{path} is not a ucag-jax checkpoint (format {meta.get('format')!r})")
+  if int(meta.get("version", -1)) > VERSION:
+    raise CheckpointError(f"{path} has checkpoint format version {meta['version']}; this code reads "
+                          f"up to {VERSION}: update ucag-jax")
+  return meta
+
+
+def _read_arrays(path: str, meta: dict) -> dict[str, np.ndarray]:
+  out = {}
+  try:
+    with np.load(path, allow_pickle=False) as z:
+      for name, info in meta["leaves"].items():
+        a = z[name]
+        if info["stored"] == "bfloat16":
+          a = a.view(ml_dtypes.bfloat16)
+        if list(a.shape) != list(info["shape"]):
+          raise ValueError(f"{name} has shape {a.shape}, metadata says {tuple(info['shape'])}")
+        out[name] = a
+  except KeyError as e:
+    raise CheckpointError(f"checkpoint {path} is missing leaf {e}; it is corrupt{_others(path)}") from None
+  except (zipfile.BadZipFile, ValueError, EOFError, OSError) as e:
+    raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(e).__name__}: {e}); "
+                          f"delete it and resume from an older one{_others(path)}") from None
+  return out
+
+
+def _template_sections(target_like: Any) -> dict[str, Any]:
+  if isinstance(target_like, Mapping):
+    if not set(target_like) & set(_SECTIONS):
+      raise TypeError(f"target_like as a dict needs keys among {_SECTIONS}, got {sorted(target_like)}")
+    return {s: target_like.get(s) for s in _SECTIONS}
+  if not hasattr(target_like, "params"):
+    raise TypeError(f"target_like must be a TrainState-like object with .params or a dict with keys "
+                    f"{_SECTIONS}, got {type(target_like).__name__}")
+  return {s: getattr(target_like, s, None) for s in _SECTIONS}
+
+
+def _fill(sec: str, template: Any, arrays: dict[str, np.ndarray], path: str) -> Any:
+  named = _flatten(template, sec)
+  missing = [n for n, _ in named if n not in arrays]
+  if missing:
+    raise CheckpointError(f"{path} lacks {len(missing)} leaves the target has, e.g. {missing[:3]}; "
+                          "it was saved from a different model/optimiser config")
+  extra = sorted(set(n for n in arrays if n.split("/")[0] == sec) - set(n for n, _ in named))
+  if extra:
+    raise CheckpointError(f"{path} has {len(extra)} leaves the target lacks, e.g. {extra[:3]}; "
+                          "it was saved from a different model/optimiser config")
+  leaves = []
+  for name, t in named:
+    a = arrays[name]
+    is_key = isinstance(t, jax.Array) and jax.dtypes.issubdtype(t.dtype, jax.dtypes.prng_key)
+    want_shape = tuple(jax.random.key_data(t).shape) if is_key else tuple(np.shape(t))
+    if tuple(a.shape) != want_shape:
+      raise CheckpointError(f"{path}: {name} has shape {tuple(a.shape)}, the target expects "
+                            f"{want_shape} (a different model config?)")
+    if is_key:
+      leaves.append(jax.random.wrap_key_data(a, impl=jax.random.key_impl(t)))
+    else:
+      leaves.append(a.astype(np.dtype(t.dtype) if hasattr(t, "dtype") else a.dtype, copy=False))
+  return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves)
+
+
+def restore(path: str, target_like: Any = None, *, hint: str = "") -> Checkpoint:
+  """Read a checkpoint file, or the newest one of a directory.
+
+  Args:
+    path: a ``step_*.npz`` file or a directory holding some.
+    target_like: optional template: a TrainState-like object (``.params``,
+      ``.opt_state``, ``.key``) or a dict with those keys. Sections it gives are
+      rebuilt in its structure, shapes checked, dtypes cast to its dtypes.
+      Sections it lacks (or all, when None) come back as nested dicts/lists
+      from the paths, in their original dtype; ``opt_state`` needs a template
+      (it is returned as None otherwise).
+    hint: appended to the "no checkpoint" error (e.g. which command makes one).
+
+  Returns:
+    A :class:`Checkpoint` with numpy leaves.
+  """
+  if os.path.isdir(path):
+    path = require_latest(path, hint)
+  elif not os.path.exists(path):
+    d = os.path.dirname(path) or "."
+    if not path.endswith(".npz"):
+      raise CheckpointError(f"no checkpoint under {path}" + (f": {hint}" if hint else ""))
+    raise CheckpointError(f"checkpoint {path} does not exist{_others(path)}"
+                          + (f": {hint}" if hint and not all_checkpoints(d) else ""))
+  meta = read_meta(path)
+  arrays = _read_arrays(path, meta)
+  templates = _template_sections(target_like) if target_like is not None else {}
+  out: dict[str, Any] = {}
+  for sec in _SECTIONS:
+    have = sec in meta["sections"]
+    tmpl = templates.get(sec)
+    if tmpl is not None:
+      if not have:
+        if sec == "opt_state" and meta["params_only"]:
+          out[sec] = None  # a params-only checkpoint: the caller initialises the optimiser
+          continue
+        raise CheckpointError(f"{path} has no {sec} (saved sections: {meta['sections']})")
+      out[sec] = _fill(sec, tmpl, arrays, path)
+    elif have and sec != "opt_state":
+      items = {n[len(sec) + 1:]: a.astype(meta["leaves"][n]["dtype"], copy=False)
+               for n, a in arrays.items() if n == sec or n.startswith(sec + "/")}
+      out[sec] = items[""] if "" in items else _unflatten_paths(items)
+    else:
+      out[sec] = None
+  return Checkpoint(path=path, step=int(meta["step"]), params=out["params"],
+                    opt_state=out["opt_state"], key=out["key"], config=meta.get("config", {}),
+                    data_stats=meta.get("data_stats", {}), extra=meta.get("extra", {}),
+                    params_only=bool(meta["params_only"]))
