@@ -56,7 +56,9 @@ from ucag_jax import translation
 DEFAULT_MAX_STEP_M = 0.02  # per control step (0.4 m/s at 20 Hz)
 DEFAULT_GAIN = 0.5  # fraction of the remaining error commanded per step (damps actuator lag)
 MAX_YAW_STEP_RAD = 0.15  # per control step
+MAX_TILT_STEP_RAD = 0.1  # per control step, approach axis turning towards Script.approach_world
 MAX_HINGE_STEP_RAD = 0.1  # per control step, human-hand wrist hinges following Script.hinge_rad
+MAX_CURL_STEP_RAD = 0.1  # per control step, human-hand finger flexion (scripts with hinge_rad)
 
 
 # ---- plans (static, per embodiment) ------------------------------------------------------------
@@ -159,6 +161,14 @@ class Script:
       the gripper's closing axis (its frame's x) lines up with the yaw target
       modulo this (pi: an elongated object, grasped across). None: a square
       footprint (:func:`yaw_error_rad`).
+    approach_world: optional ``(P, 2, 3)`` unit direction (world) each
+      manipulator frame's z axis (the approach, p0 → p1) turns towards in each
+      phase, at most :data:`MAX_TILT_STEP_RAD` per step (:func:`tilt_step_rad`);
+      p0 then moves differently from p1 (a rigid rotation about p1). None: the
+      frame keeps its approach (Δp0 = Δp1).
+    track_p0: static, human hand only: ``target_world`` is for the wrist p0
+      (kp00), not p1 (curling the fingers moves p1 relative to the wrist, and
+      a p1 target would drag the wrist along while the hand closes).
   """
 
   target_world: jax.Array
@@ -170,6 +180,8 @@ class Script:
   max_step_m: jax.Array | None = None
   hinge_rad: jax.Array | None = None
   yaw_period_rad: jax.Array | None = None
+  approach_world: jax.Array | None = None
+  track_p0: bool = _pytree.static_field(default=False)
 
 
 def _arm_phases(plan: ArmPlan, p1_world, obj_pos, table_z):
@@ -309,17 +321,36 @@ def clipped_step(p_world: jax.Array, target_world: jax.Array, max_step_m: float,
   return d * jnp.minimum(1.0, max_step_m / jnp.maximum(n, 1e-9))
 
 
+def tilt_step_rad(R_world: jax.Array, approach_world: jax.Array, gain: float = DEFAULT_GAIN) -> jax.Array:
+  """``(3,)`` world rotation vector of one step turning the frame's z axis towards ``approach_world (3,)``.
+
+  About ``z × a`` (the shortest way), ``gain`` times the angle between them,
+  clipped to :data:`MAX_TILT_STEP_RAD`; zero when they agree. ``R_world (3, 3)``.
+  """
+  z = R_world[:, 2]
+  a = geometry.normalize(approach_world)
+  axis_sin = jnp.cross(z, a)  # |z × a| = sin of the angle
+  sin = geometry.safe_norm(axis_sin)  # safe: zero when aligned
+  angle = geometry.safe_atan2(sin, jnp.dot(z, a))
+  step = jnp.minimum(gain * angle, MAX_TILT_STEP_RAD)
+  return axis_sin * (step / jnp.maximum(sin, 1e-6))  # sin -> 0: angle -> 0 too, the ratio stays bounded
+
+
 # ---- robots: resolved-rate through translate ---------------------------------------------------
 
 
 def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.Array, T_world_cam: jax.Array,
-                max_step_m: float = DEFAULT_MAX_STEP_M) -> tuple[jax.Array, jax.Array]:
+                max_step_m: float = DEFAULT_MAX_STEP_M,
+                p0_world: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
   """The one-step motion chunk ``g (1, 30)`` and mask ``(1, 30)`` in the camera frame.
 
   Δp0 = Δp1 (translation); Δψ is zero, or while aligning the gripper's yaw,
   ``ω_z (z · a)``: the part of a rotation ``ω_z`` about world z that lies along
   the optical axis ``a`` (the only rotation the rows leave free once p0 and p1
   move together is the one about the p0→p1 axis, vertical for a top grasp).
+  With ``script.approach_world``, the frame also turns by ``ω`` = tilt
+  (:func:`tilt_step_rad`) + ``ω_z`` z about p1: ``Δp0 = Δp1 + ω × (p0 - p1)``
+  and ``Δψ = ω · a``, rows that one rigid motion satisfies.
 
   Args:
     script: one environment's :class:`Script`.
@@ -327,6 +358,7 @@ def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.
     p1_world: ``(2, 3)`` grasp anchors now.
     R_world: ``(2, 3, 3)`` manipulator frames now (``Obs.R_world``).
     T_world_cam: ``(4, 4)`` the camera whose frame ``g`` is expressed in.
+    p0_world: ``(2, 3)`` wrist anchors now; needed with ``script.approach_world``.
   """
   target, gamma = targets_at(script, t)
   phase = phase_at(script, t)
@@ -338,7 +370,16 @@ def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.
     e = jax.vmap(axis_yaw_error_rad)(R_world, script.yaw_target_rad, script.yaw_period_rad)
   w_z = jnp.where(script.align[phase], jnp.clip(DEFAULT_GAIN * e, -MAX_YAW_STEP_RAD, MAX_YAW_STEP_RAD), 0.0)
   dpsi = (w_z * T_world_cam[2, 2]).astype(dp_cam.dtype)  # z · a, a = T_world_cam[:3, 2]
-  arm = layout.pack_arm(dp_cam, dp_cam, jnp.sin(dpsi), jnp.cos(dpsi), gamma.astype(dp_cam.dtype))  # (2, 10)
+  dp0_cam = dp_cam
+  if script.approach_world is not None:
+    if p0_world is None:
+      raise ValueError("a script with approach_world needs p0_world")
+    omega = jax.vmap(tilt_step_rad)(R_world, script.approach_world[phase])  # (2, 3)
+    omega = omega + w_z[:, None] * jnp.array([0.0, 0.0, 1.0], omega.dtype)
+    dp0_cam = (dp_world + jnp.cross(omega, p0_world - p1_world)) @ T_world_cam[:3, :3]
+    dpsi = (omega @ T_world_cam[:3, 2]).astype(dp_cam.dtype)
+  arm = layout.pack_arm(dp0_cam.astype(dp_cam.dtype), dp_cam, jnp.sin(dpsi), jnp.cos(dpsi),
+                        gamma.astype(dp_cam.dtype))  # (2, 10)
   g = layout.pack_motion(arm[0], arm[1], jnp.zeros(10, arm.dtype))[None]
   arm_mask = jnp.arange(10) < 9  # Δp0, Δp1, sin, cos, γ (not the pad)
   mask = jnp.concatenate([arm_mask & script.active[0], arm_mask & script.active[1], jnp.zeros(10, bool)])
@@ -360,7 +401,8 @@ def robot_command(script: Script, robot, t: jax.Array, obs, targets_80: jax.Arra
     frozen: command slots ``translate`` may not use (masked: their actuators
       keep their targets), e.g. :func:`frozen_slots`.
   """
-  g, gmask = motion_step(script, t, obs.p1_world, obs.R_world, obs.T_world_cam[view], max_step_m)
+  g, gmask = motion_step(script, t, obs.p1_world, obs.R_world, obs.T_world_cam[view], max_step_m,
+                         p0_world=obs.p0_world)
   smask = jnp.asarray(robot.command_mask)
   if frozen:
     smask = smask.at[jnp.asarray(frozen)].set(False)
@@ -450,7 +492,8 @@ def hand_ctrl(acts: HandActuators, script: Script, t: jax.Array, ctrl: jax.Array
 
   Args:
     ctrl: ``(nu,)`` targets in force (``EnvState.ctrl``).
-    p1_world: ``(3,)`` the hand's grasp anchor now (:func:`hand_anchors`).
+    p1_world: ``(3,)`` the hand's grasp anchor now (:func:`hand_anchors`), or its
+      wrist p0 for a script with ``track_p0``.
     hinge_rad: ``(3,)`` wrist hinge targets (the plan's ``hand_hinge_rad``), used
       when the script has no ``hinge_rad`` of its own.
   """
@@ -466,7 +509,11 @@ def hand_ctrl(acts: HandActuators, script: Script, t: jax.Array, ctrl: jax.Array
     now = ctrl[acts.hinge_act]
     step = jnp.clip(jnp.asarray(script.hinge_rad[phase], ctrl.dtype) - now, -MAX_HINGE_STEP_RAD, MAX_HINGE_STEP_RAD)
     ctrl = ctrl.at[acts.hinge_act].set(now + step)
-  return ctrl.at[acts.finger_act].set(((1.0 - gamma[0]) * acts.finger_curl_rad).astype(ctrl.dtype))
+  curl = ((1.0 - gamma[0]) * acts.finger_curl_rad).astype(ctrl.dtype)
+  if script.hinge_rad is not None:  # close and open at a bounded rate (a snap shoves the object away)
+    now = ctrl[acts.finger_act]
+    curl = now + jnp.clip(curl - now, -MAX_CURL_STEP_RAD, MAX_CURL_STEP_RAD)
+  return ctrl.at[acts.finger_act].set(curl)
 
 
 # ---- batched glue (host side) ---------------------------------------------------------------------
@@ -534,8 +581,9 @@ class Controller:
     B = np.shape(state.qpos)[0]
     t = jnp.asarray(t, jnp.int32)
     if self.is_hand:
-      p1 = self.anchors(state, obs)[1][:, 0]
-      ctrl = self._hand(scripts, t, jnp.asarray(state.ctrl), p1)
+      p0, p1 = self.anchors(state, obs)
+      tracked = (p0 if scripts.track_p0 else p1)[:, 0]
+      ctrl = self._hand(scripts, t, jnp.asarray(state.ctrl), tracked)
       ctrl = np.asarray(ctrl, np.float64) if env.backend == "c" else ctrl
       state = state.replace(ctrl=ctrl)
       zeros = np.zeros((B, layout.COMMAND_DIM))

@@ -1,0 +1,97 @@
+"""Success rates of the scripted bimanual (aloha, arx) and humanoid (gr1) experts, C MuJoCo backend (CPU).
+
+    python experiments/bimanual_expert_check.py --embodiments aloha arx gr1 --seeds 200 \
+        --out experiments/results/expert_success_bimanual_cpu.md
+
+For each embodiment and each task of its family planned in
+:mod:`ucag_jax.data.plans_bimanual`: seeds ``seed0 .. seed0 + seeds - 1``
+(``experts.seed_keys``) in batches of ``--batch``. Each batch is one
+:func:`ucag_jax.data.experts.run` (``record=False``): the plan is vmapped over
+the batch, every control step goes through
+:func:`ucag_jax.sim.scripted.robot_command` (``Controller.step``), and an
+episode ends once the task's check has held for ``settle_steps`` steps in the
+plan's last phase or at ``phase_end[-1]``; it succeeds if the check holds at
+its end. Images are rendered at a small side (the experts read geometry only).
+
+Prints a markdown table (embodiment, task, episodes, successes, rate, mean
+control steps of the successful episodes) and the failed seeds of each row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
+
+import numpy as np  # noqa: E402
+
+from ucag_jax import embodiments  # noqa: E402
+from ucag_jax.data import experts  # noqa: E402
+from ucag_jax.data import plans_bimanual  # noqa: E402
+from ucag_jax.sim import envs  # noqa: E402
+from ucag_jax.sim import tasks  # noqa: E402
+
+
+def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_size: int = 8) -> dict:
+  """Roll the expert of ``task_name`` on every seed (C backend); counts, rate, mean steps, failed seeds."""
+  env = envs.Env(embodiment, tasks.get_task(task_name), backend="c", image_size=image_size)
+  expert = experts.Expert(env)
+  ok, steps = [], []
+  t0 = time.time()
+  for i in range(0, len(seeds), batch):
+    s = seeds[i:i + batch]
+    res = experts.run(env, experts.seed_keys(s), record=False, seeds=s, expert=expert)
+    ok.append(res.success)
+    steps.append(res.n_steps)
+  ok, steps = np.concatenate(ok), np.concatenate(steps)
+  return dict(embodiment=embodiment, task=task_name, episodes=len(seeds), successes=int(ok.sum()),
+              rate=float(ok.mean()), mean_steps=float(steps[ok].mean()) if ok.any() else float("nan"),
+              failed=seeds[~ok].tolist(), wall_s=time.time() - t0)
+
+
+def row(r: dict) -> str:
+  return (f"| {r['embodiment']} | {r['task']} | {r['episodes']} | {r['successes']} | {r['rate']:.3f} | "
+          f"{r['mean_steps']:.1f} |")
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  ap.add_argument("--embodiments", nargs="+", default=["aloha", "arx", "gr1"])
+  ap.add_argument("--tasks", nargs="*", default=None, help="default: every task planned for the family")
+  ap.add_argument("--seeds", type=int, default=200)
+  ap.add_argument("--seed0", type=int, default=0)
+  ap.add_argument("--batch", type=int, default=50)
+  ap.add_argument("--out", default=None, help="write the table (markdown) here")
+  args = ap.parse_args(argv)
+  header = ["| embodiment | task | episodes | successes | rate | mean steps |", "|---|---|---:|---:|---:|---:|"]
+  print("\n".join(header), flush=True)
+  results = []
+  seeds = np.arange(args.seed0, args.seed0 + args.seeds)
+  for emb in args.embodiments:
+    family = embodiments.get(emb).family
+    names = [n for n in (args.tasks or plans_bimanual.PLANS) if family in plans_bimanual.FAMILIES.get(n, ())]
+    for name in names:
+      r = rate(emb, name, seeds, args.batch)
+      results.append(r)
+      print(row(r), f"  ({r['wall_s']:.0f} s; failed seeds: {r['failed']})", flush=True)
+  if args.out:
+    with open(args.out, "w") as f:
+      f.write(f"# Scripted bimanual / humanoid experts: success over seeds {seeds[0]}-{seeds[-1]}\n\n"
+              f"C MuJoCo backend on CPU ({platform.processor() or platform.machine()}), "
+              f"`python experiments/bimanual_expert_check.py --seeds {args.seeds} --batch {args.batch}`. "
+              "Success: the task's check at the episode's end (`experts.run`); mean steps: control steps "
+              "(20 Hz) of the successful episodes.\n\n")
+      f.write("\n".join(header + [row(r) for r in results]) + "\n\n")
+      for r in results:
+        if r["failed"]:
+          f.write(f"- {r['embodiment']} / {r['task']}: failed seeds {r['failed']}\n")
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,223 @@
+"""Scripted expert plans for the bimanual (aloha, arx) and humanoid (gr1) tasks.
+
+A plan turns one environment's start (task params, anchors, frames, ``qpos``)
+into a :class:`~ucag_jax.sim.scripted.Script`: a fixed number of phases per
+task, each with a world-frame target of each grasp anchor p1 and a gripper
+openness γ. :func:`ucag_jax.sim.scripted.robot_command` follows it through
+``ucag_jax.translate`` (resolved rate, one step at a time). Grasps are
+friction only.
+
+Signature of every plan (pure jnp in the arrays; ``jax.vmap`` over a batch):
+``plan(scene, task, params, p1_world (2, 3), R_world (2, 3, 3), qpos (nq,)) -> Script``.
+
+Shapes: P phases (static per task), O objects of the scene.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ucag_jax import geometry
+from ucag_jax.data import experts
+from ucag_jax.sim import scripted
+
+PlanFn = Callable[..., scripted.Script]
+
+
+class _Phases:
+  """Builds a :class:`Script` phase by phase; an arm keeps its last target, openness and
+  approach unless a phase gives new ones.
+
+  Args:
+    p1_world: ``(2, 3)`` grasp anchors at the start (each arm's first target).
+    R_world: ``(2, 3, 3)`` manipulator frames at the start (each arm's first approach: its z).
+  """
+
+  def __init__(self, p1_world: jax.Array, R_world: jax.Array):
+    self._now = {"target": [p1_world[0], p1_world[1]], "gamma": [jnp.ones(()), jnp.ones(())],
+                 "approach": [R_world[0, :, 2], R_world[1, :, 2]]}
+    self._rows = {k: [] for k in self._now}
+    self.steps, self.aligns, self.max_steps = [], [], []
+
+  def add(self, steps: int, left=None, right=None, gamma=(None, None), approach=(None, None),
+          align=(False, False), max_step_m: float = scripted.DEFAULT_MAX_STEP_M):
+    """One phase of ``steps`` control steps.
+
+    Args:
+      left, right: ``(3,)`` new p1 target of that arm (world, m).
+      gamma: per arm, new openness in [0, 1].
+      approach: per arm, new ``(3,)`` approach direction (world).
+      align: per arm (bool, may be traced), turn the closing axis to the script's yaw target in
+        this phase.
+      max_step_m: clip of each p1 step in this phase (m per control step).
+    """
+    for key, new in (("target", (left, right)), ("gamma", gamma), ("approach", approach)):
+      for m in range(2):
+        if new[m] is not None:
+          self._now[key][m] = jnp.asarray(new[m], jnp.float32)
+      self._rows[key].append(jnp.stack(self._now[key]))
+    self.steps.append(int(steps))
+    self.aligns.append(jnp.stack([jnp.asarray(a, bool) for a in align]))
+    self.max_steps.append(float(max_step_m))
+    return self
+
+  def script(self, yaw_target_rad, yaw_period_rad, active=(True, True)) -> scripted.Script:
+    """``yaw_target_rad (2,)``, ``yaw_period_rad (2,)``: see :class:`~ucag_jax.sim.scripted.Script`."""
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    return scripted.Script(
+        target_world=f32(jnp.stack(self._rows["target"])), gamma=f32(jnp.stack(self._rows["gamma"])),
+        phase_end=jnp.asarray(np.cumsum(self.steps), jnp.int32), active=jnp.asarray(active),
+        yaw_target_rad=f32(yaw_target_rad), align=jnp.stack(self.aligns),
+        yaw_period_rad=f32(yaw_period_rad), max_step_m=f32(self.max_steps), approach_world=f32(jnp.stack(self._rows["approach"])))
+
+
+def _obj_pose(scene, qpos: jax.Array, names: Sequence[str], index=0) -> tuple[jax.Array, jax.Array]:
+  """``pos (3,)`` (world, m) and yaw ``()`` (rad) of ``names[index]`` (``index`` may be traced)."""
+  poses = scene.static.object_poses(qpos)[jnp.asarray([scene.static.object_index(n) for n in names])]
+  pose = poses[index]
+  return pose[:3], scripted._yaw_rad(pose[3:7])
+
+
+_E_X = jnp.array([1.0, 0.0, 0.0])
+_E_Z = jnp.array([0.0, 0.0, 1.0])
+
+# ---- bimanual (aloha, arx) --------------------------------------------------------------------------
+# At home both grippers point horizontally at each other (approach +x for the left arm, -x for
+# the right), jaws closing along world y. For top grasps a plan turns the approach straight down
+# (Script.approach_world) while moving above the object, and lines the closing axis up with the
+# object's faces (yaw alignment) before going down.
+_BI_CUBES = ("cube_red", "cube_blue")
+_DOWN = jnp.array([0.0, 0.0, -1.0])
+_BI_ABOVE_M = 0.10  # approach height above the grasp point
+_BI_CARRY_Z_M = 0.90  # carrying height of a held cube's centre (world z)
+_BI_MID_Y_M = -0.019  # the arms' mounting line (world y): the handover point's y
+
+
+def plan_handover_block(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The left arm picks the cube ``choice[0]`` top-down (jaws across its x faces) and holds it up
+  in the middle; the right arm, pointing across as at home, takes it by its y faces; the left
+  lets go and backs off upwards."""
+  cube, yaw = _obj_pose(scene, qpos, _BI_CUBES, params.choice[0])
+  grasp_l = cube + jnp.array([0.0, 0.0, 0.008])  # pads on the upper part: room for the right jaws
+  mid = jnp.array([0.0, _BI_MID_Y_M, _BI_CARRY_Z_M])
+  take_r = mid + jnp.array([0.006, 0.0, -0.008 - 0.004])  # right p1 on the lower part of the held cube
+  ph = _Phases(p1_world, R_world)
+  ph.add(25, left=grasp_l + _BI_ABOVE_M * _E_Z, right=take_r + jnp.array([0.14, 0.0, 0.0]), approach=(_DOWN, None))
+  ph.add(10, align=(True, False))
+  ph.add(18, left=grasp_l, align=(True, False))
+  ph.add(12, gamma=(0.0, None))
+  ph.add(20, left=grasp_l.at[2].set(_BI_CARRY_Z_M + 0.008))
+  ph.add(25, left=mid + jnp.array([0.0, 0.0, 0.008]))
+  ph.add(22, right=take_r)
+  ph.add(12, gamma=(None, 0.0))
+  ph.add(12, gamma=(1.0, None))
+  ph.add(20, left=mid + jnp.array([-0.05, 0.0, 0.15]))
+  # Left jaws across the cube's x faces: its x axis at the cube's yaw, mod pi.
+  return ph.script(yaw_target_rad=jnp.stack([yaw, jnp.zeros(())]), yaw_period_rad=jnp.array([np.pi, np.pi]))
+
+
+def _rest_z(scene, obj: str, support_top_z) -> jax.Array:
+  """World z of ``obj``'s origin resting upright on a surface at ``support_top_z``."""
+  return support_top_z + scene.static.obj_half[scene.static.object_index(obj), 2]
+
+
+def _support_top_z(scene, qpos, support: str) -> jax.Array:
+  """World z of the surface things rest on in ``support`` (plate / tray top, box floor)."""
+  st = scene.static
+  i = st.object_index(support)
+  return st.object_poses(qpos)[i, 2] + st.obj_support_z[i]
+
+
+_BI_GRASP_DZ_M = 0.005  # p1 above a cube's centre when closing (the pads clear the table)
+_BI_RELEASE_DZ_M = 0.006  # a placed cube's centre above its resting height when the jaws open
+
+
+def plan_place_cube_side_plate(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The arm on side ``choice[1]`` picks cube ``choice[0]`` top-down and puts it on that side's
+  plate; the other arm holds still."""
+  cube, yaw = _obj_pose(scene, qpos, _BI_CUBES, params.choice[0])
+  side = params.choice[1]
+  plate, plate_yaw = _obj_pose(scene, qpos, ("plate_left", "plate_right"), side)
+  grasp = cube + _BI_GRASP_DZ_M * _E_Z
+  place = plate.at[2].set(_rest_z(scene, "cube_red", plate[2] + scene.static.obj_half[
+      scene.static.object_index("plate_left"), 2]) + _BI_GRASP_DZ_M + _BI_RELEASE_DZ_M)
+  carry_z = _BI_CARRY_Z_M - 0.05
+  worker = [grasp + _BI_ABOVE_M * _E_Z, grasp + _BI_ABOVE_M * _E_Z, grasp, grasp, grasp.at[2].set(carry_z),
+            place.at[2].set(carry_z), place, place, place + 0.12 * _E_Z]
+  gam = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]
+  steps = [25, 10, 18, 12, 15, 25, 20, 10, 20]
+  aligns = [False, True, True, False, False, False, False, False, False]
+  max_steps = [0.02, 0.02, 0.015, 0.02, 0.012, 0.012, 0.008, 0.02, 0.02]
+  ph = _Phases(p1_world, R_world)
+  is_l, is_r = side == 0, side == 1
+  for tgt, g, n, al, ms in zip(worker, gam, steps, aligns, max_steps):
+    ph.add(n, left=jnp.where(is_l, tgt, p1_world[0]), right=jnp.where(is_r, tgt, p1_world[1]),
+           gamma=(jnp.where(is_l, g, 1.0), jnp.where(is_r, g, 1.0)),
+           approach=(jnp.where(is_l, _DOWN, R_world[0, :, 2]), jnp.where(is_r, _DOWN, R_world[1, :, 2])),
+           align=(is_l & al, is_r & al), max_step_m=ms)
+  return ph.script(yaw_target_rad=jnp.stack([yaw, yaw]), yaw_period_rad=jnp.full(2, np.pi / 2))
+
+
+def plan_lift_tray(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """Both arms top-down on the tray's handle walls (jaws across them, along the tray's x),
+  close together and lift it level."""
+  st = scene.static
+  i = st.object_index("tray")
+  pose = st.object_poses(qpos)[i]
+  R_tray = geometry.quat_to_matrix(geometry.quat_normalize(pose[3:7]))
+  yaw = scripted._yaw_rad(pose[3:7])
+  handles = pose[:3] + jnp.asarray(st.obj_handles[i]) @ R_tray.T  # (2, 3): -x end (left arm) first
+  grasp = handles + 0.008 * _E_Z
+  lift = grasp + 0.12 * _E_Z
+  ph = _Phases(p1_world, R_world)
+  ph.add(25, left=grasp[0] + _BI_ABOVE_M * _E_Z, right=grasp[1] + _BI_ABOVE_M * _E_Z, approach=(_DOWN, _DOWN))
+  ph.add(10, align=(True, True))
+  ph.add(18, left=grasp[0], right=grasp[1], align=(True, True), max_step_m=0.015)
+  ph.add(12, gamma=(0.0, 0.0))
+  ph.add(30, left=lift[0], right=lift[1], max_step_m=0.008)
+  ph.add(15)
+  return ph.script(yaw_target_rad=jnp.stack([yaw, yaw]), yaw_period_rad=jnp.full(2, np.pi))
+
+
+def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """Each arm picks the cube on its side top-down and lowers it into its half of the box."""
+  red_side = params.choice[0]
+  (red, red_yaw), (blue, blue_yaw) = (_obj_pose(scene, qpos, (c,)) for c in _BI_CUBES)
+  cubes = jnp.where(red_side == 0, jnp.stack([red, blue]), jnp.stack([blue, red]))  # (2, 3) left arm's first
+  yaws = jnp.where(red_side == 0, jnp.stack([red_yaw, blue_yaw]), jnp.stack([blue_yaw, red_yaw]))
+  st = scene.static
+  box = st.object_poses(qpos)[st.object_index("box")]
+  R_box = geometry.quat_to_matrix(geometry.quat_normalize(box[3:7]))
+  floor_z = _support_top_z(scene, qpos, "box")
+  drop = box[:3] + jnp.array([[-0.04, 0.0, 0.0], [0.04, 0.0, 0.0]]) @ R_box.T
+  drop = drop.at[:, 2].set(_rest_z(scene, "cube_red", floor_z) + _BI_GRASP_DZ_M + _BI_RELEASE_DZ_M)
+  grasp = cubes + _BI_GRASP_DZ_M * _E_Z
+  carry_z = box[2] + st.obj_wall_top_z[st.object_index("box")] + 0.07  # cube bottom well above the rim
+  ph = _Phases(p1_world, R_world)
+  both = lambda x: dict(left=x[0], right=x[1])
+  ph.add(25, **both(grasp + _BI_ABOVE_M * _E_Z), approach=(_DOWN, _DOWN))
+  ph.add(10, align=(True, True))
+  ph.add(18, **both(grasp), align=(True, True), max_step_m=0.015)
+  ph.add(12, gamma=(0.0, 0.0))
+  ph.add(15, **both(grasp.at[:, 2].set(carry_z)), max_step_m=0.012)
+  ph.add(25, **both(drop.at[:, 2].set(carry_z)), max_step_m=0.012)
+  ph.add(20, **both(drop), max_step_m=0.008)
+  ph.add(10, gamma=(0.6, 0.6))
+  ph.add(20, **both(drop.at[:, 2].set(carry_z)))
+  return ph.script(yaw_target_rad=yaws, yaw_period_rad=jnp.full(2, np.pi / 2))
+
+
+PLANS: dict[str, PlanFn] = {
+    "handover_block": plan_handover_block,
+    "lift_tray": plan_lift_tray,
+    "place_cube_side_plate": plan_place_cube_side_plate,
+    "cubes_in_box": plan_cubes_in_box,
+}
+FAMILIES: dict[str, tuple[str, ...]] = {name: ("bimanual",) for name in PLANS}
+
+for _name, _fn in PLANS.items():
+  experts.register(_name, FAMILIES[_name])(_fn)
