@@ -104,8 +104,7 @@ def test_robomimic_round_trip_and_skips(tmp_path):
   assert len(eps) == 2 and rep.n_episodes == 2 and rep.n_files == 3
   assert rep.count("file") == 2 and sorted(n.split("/")[-1] for k, n, _ in rep.skipped if k == "file") == [
       "garbage.hdf5", "truncated.hdf5"]
-  assert rep.count("demo") == 1 and rep.skipped_names[-1] == "lift.hdf5:demo_2" or \
-      "lift.hdf5:demo_2" in rep.skipped_names
+  assert rep.count("demo") == 1 and "lift.hdf5:demo_2" in rep.skipped_names
   assert any("not joint-space" in n for n in rep.notes)
   for ep, name in zip(eps, ["demo_0", "demo_1"]):
     d = demos[name]
@@ -170,6 +169,42 @@ def test_robomimic_no_calibration_placeholder(tmp_path):
   assert any("no calibration" in n for n in stream.skipped.notes)
   with pytest.raises(ValueError, match="no calibration"):
     robomimic.iter_episodes(tmp_path, _robomimic_calib(), cameras=["frontview"])
+
+
+def test_libero_keys_and_calibration_json(tmp_path):
+  rng = np.random.default_rng(4)
+  T = 4
+  with h5py.File(tmp_path / "KITCHEN_SCENE1_put_the_bowl_on_the_plate_demo.hdf5", "w") as f:
+    data = f.create_group("data")
+    data.attrs["env_args"] = json.dumps({"env_name": "Libero_Kitchen", "env_kwargs": {"robots": ["Panda"]}})
+    data.attrs["problem_info"] = json.dumps({"problem_name": "libero_kitchen",
+                                             "language_instruction": "put the bowl on the plate"})
+    g = data.create_group("demo_0")
+    g["actions"] = rng.uniform(-1, 1, (T, 7))
+    img = np.full((T, 8, 8, 3), 50, np.uint8)
+    img[:, 4:] = 200  # bottom half bright; flip_vertical brings it to the top
+    g["obs/agentview_rgb"] = img
+    g["obs/joint_states"] = rng.normal(size=(T, 7))
+    g["obs/ee_pos"] = rng.normal(size=(T, 3))
+    g["obs/gripper_states"] = rng.uniform(0, 0.04, (T, 2))
+    q = g["obs/joint_states"][()]
+  cal = {"T_world_base": np.eye(4).tolist(),
+         "cameras": {"agentview": {"K": [[8, 0, 4], [0, 8, 4], [0, 0, 1]], "width": 8, "height": 8,
+                                   "T_world_cam": np.eye(4).tolist(), "flip_vertical": True}}}
+  (tmp_path / "calib.json").write_text(json.dumps(cal))
+  stream = robomimic.iter_episodes(tmp_path, Calibration.load(tmp_path / "calib.json"), image_size=8)
+  (ep,) = list(stream)
+  assert ep.meta.instruction == "put the bowl on the plate" and ep.meta.task == "libero_kitchen"
+  np.testing.assert_allclose(ep.proprio[:, :7], q, rtol=1e-6)
+  assert (ep.rgb[:, 0, :4] == 200).all() and (ep.rgb[:, 0, 4:] == 50).all() and ep.view_valid.all()
+  np.testing.assert_array_equal(ep.p0_world, ep.p1_world)  # no orientation: p0 = p1, rotation masked
+  assert ep.channel_valid[:, 0].tolist() == [[True, False, True]] * T
+  assert any("no end-effector orientation" in n for n in stream.skipped.notes)
+  with pytest.raises(ValueError, match="unknown camera calibration keys"):
+    Calibration.from_dict({"cameras": {"a": {"K": np.eye(3), "width": 1, "height": 1, "T_world_cam": np.eye(4),
+                                             "fov": 1}}})
+  with pytest.raises(ValueError, match="exactly one of"):
+    CameraCalibration(K=np.eye(3), width=4, height=4)
 
 
 # ---- LeRobot v3 -------------------------------------------------------------------------------------

@@ -63,7 +63,7 @@ def format_summary(title: str, s: dict, skipped: Sequence[tuple], notes: Sequenc
   """The human-readable report of :func:`summarize` plus skipped inputs ``(what, reason)``."""
   n = s["episodes"]
   pct = lambda k: f"{k} ({100.0 * k / n:.0f}%)" if n else str(k)
-  lines = [title, f"episodes: {n}   frames: {s['frames']}   hours: {s['hours']:.3f}   "
+  lines = [title, f"episodes: {n}   frames: {s['frames']}   hours: {s['hours']:.4g}   "
            f"successful: {s['success']}"]
   for key, label in (("by_domain", "domain"), ("by_embodiment", "embodiment"), ("by_task", "task"),
                      ("by_source", "source")):
