@@ -434,3 +434,20 @@ def test_egodex_left_hand_missing_is_skipped(tmp_path):
     stream = egodex.iter_episodes(tmp_path, hand="left")
     assert list(stream) == []
   assert stream.skipped.count("file") == 1
+
+
+def test_lerobot_unregistered_body(tmp_path):
+  root = tmp_path / "ds"
+  states, _, _ = _lerobot_dataset(root, lengths=(4,))
+  m = lerobot.LeRobotMapping(embodiment="so100", family="single_arm", state_slots={i: i for i in range(6)},
+                             eef_pos={0: (0, 1, 2)}, gripper={0: (7, 0.0, 0.04)})
+  stream = lerobot.iter_episodes(root, m, _lerobot_calib(), cameras=["top"], image_size=S)
+  (ep,) = list(stream)
+  assert ep.meta.embodiment == "so100" and ep.meta.domain == "single_arm"
+  assert not ep.J_valid and not ep.command_mask.any() and ep.proprio_mask.sum() == 6
+  np.testing.assert_allclose(ep.p1_world[:, 0], states[0][:, :3], rtol=1e-6)
+  np.testing.assert_allclose(ep.gripper[:, 0], np.clip(states[0][:, 7] / 0.04, 0, 1), rtol=1e-5)
+  assert ep.channel_valid[:, 0].tolist() == [[True, False, True]] * 4
+  assert any("no action_slots" in n for n in stream.skipped.notes)
+  with pytest.raises(ValueError, match="give family="):
+    lerobot.LeRobotMapping(embodiment="so100", state_slots={})
