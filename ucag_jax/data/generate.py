@@ -52,7 +52,7 @@ class Job:
   @property
   def shard(self) -> str:
     v = f"-{self.variant}" if self.variant else ""
-    return f"{self.embodiment}__{self.task}{v}__{self.part:03d}"
+    return f"{self.embodiment}__{self.task}{v}__{self.part:03d}.h5"
 
   def seed(self, attempt: int) -> int:
     """A distinct, stable seed per (shard, attempt)."""
@@ -62,13 +62,15 @@ class Job:
     return h * 10_000 + attempt
 
 
-def plan_jobs(embodiments, episodes: int, per_shard: int) -> list[Job]:
-  """The shards of a mixture, in a fixed order."""
+def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Job]:
+  """The shards of a mixture, in a fixed order (``tasks``: only these task names)."""
   from ucag_jax.sim import tasks as tasks_lib
   jobs = []
   for emb in embodiments:
     variants = ("", "nodepth") if emb == "human_hand" else ("",)
     for task in tasks_lib.demo_tasks_for(emb):
+      if tasks is not None and task.name not in tasks:
+        continue
       for variant in variants:
         n = episodes if not variant else max(1, episodes // 2)
         parts = [per_shard] * (n // per_shard) + ([n % per_shard] if n % per_shard else [])
@@ -89,20 +91,19 @@ def _write_json_atomic(path: pathlib.Path, obj) -> None:
 
 def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict) -> dict:
   """Make one shard; returns its statistics (attempted, succeeded, frames, fps, steps)."""
-  import jax
   from ucag_jax.data import experts, store
   from ucag_jax.sim import envs, tasks as tasks_lib
   key = (job.embodiment, job.task)
   if key not in envs_cache:
-    envs_cache[key] = envs.Env(job.embodiment, tasks_lib.get_task(job.task), backend=backend, image_size=image_size)
-  env = envs_cache[key]
+    env = envs.Env(job.embodiment, tasks_lib.get_task(job.task), backend=backend, image_size=image_size)
+    envs_cache[key] = (env, experts.Expert(env))
+  env, expert = envs_cache[key]
   kept, attempted, failed, steps = [], 0, 0, []
   while len(kept) < job.episodes and attempted < MAX_ATTEMPT_FACTOR * job.episodes:
     n = job.episodes - len(kept)
     seeds = [job.seed(attempted + i) for i in range(n)]
-    keys = np.stack([np.asarray(jax.random.PRNGKey(s)) for s in seeds])
-    run = experts.run(env, keys)
-    eps, n_failed = experts.to_episodes(env, run, seeds=seeds, depth=(job.variant != "nodepth"))
+    run = experts.run(env, experts.seed_keys(seeds), seeds=seeds, expert=expert)
+    eps, n_failed = experts.to_episodes(env, run, depth=(job.variant != "nodepth"), expert=expert)
     attempted += n
     failed += n_failed
     kept += eps
@@ -119,14 +120,14 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
 
 def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS, episodes: int = DEFAULT_EPISODES,
              per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0, backend: str | None = None, image_size: int = 64,
-             progress: bool = True) -> list[dict]:
+             progress: bool = True, tasks=None) -> list[dict]:
   """Make (or complete) the mixture under ``root``; returns the per-shard statistics."""
   from tqdm import tqdm
   from ucag_jax.data import store
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
   n = max(1, int(round(episodes * scale)))
-  jobs = plan_jobs(embodiments, n, per_shard)
+  jobs = plan_jobs(embodiments, n, per_shard, tasks)
   all_stats, envs_cache = [], {}
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
   for job in bar:
@@ -162,12 +163,13 @@ def report(stats: list[dict]) -> str:
 
 
 def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
-                episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0) -> bool:
+                episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
+                tasks=None) -> bool:
   """Every shard of the mixture is on disk (or was given up on, with its statistics saved)."""
   from ucag_jax.data import store
   root = pathlib.Path(root)
   n = max(1, int(round(episodes * scale)))
-  for job in plan_jobs(embodiments, n, per_shard):
+  for job in plan_jobs(embodiments, n, per_shard, tasks):
     sp = _stats_path(root, job.shard)
     if not sp.exists() or not (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
       return False
@@ -193,6 +195,7 @@ def main(argv=None) -> int:
   ap.add_argument("--scale", type=float, default=1.0, help="multiplies --episodes (GPU machine: e.g. 20)")
   ap.add_argument("--backend", default=None, help="mjx | c (default: from the JAX device)")
   ap.add_argument("--image-size", type=int, default=64)
+  ap.add_argument("--tasks", default="", help="comma-separated task names (default: every demo task)")
   ap.add_argument("--no-progress", action="store_true")
   args = ap.parse_args(argv)
   embs = tuple(e for e in args.embodiments.split(",") if e)
@@ -201,7 +204,7 @@ def main(argv=None) -> int:
     emb_lib.get(e)  # unknown names: a clear error listing the known ones
   t0 = time.perf_counter()
   stats = generate(args.out, embs, args.episodes, args.per_shard, args.scale, args.backend, args.image_size,
-                   progress=not args.no_progress)
+                   progress=not args.no_progress, tasks=tuple(t for t in args.tasks.split(",") if t) or None)
   print(report(stats))
   print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; backend {stats[0]['backend'] if stats else '-'})")
   return 0

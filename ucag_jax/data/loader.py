@@ -450,8 +450,10 @@ class Loader:
       if not out["view_mask"][b, k]:
         continue
       uv, front = _project_px(T_wc[0, k], Ks[k], pts)
-      out["anchor_px"][b, k] = (uv / meta.image_size).astype(np.float32)
-      out["anchor_px_mask"][b, k] = front & xyz_ok[:, None]
+      uvn = uv / meta.image_size
+      inside = ((uvn >= 0) & (uvn <= 1)).all(-1)
+      out["anchor_px"][b, k] = np.where(inside[..., None], uvn, 0.0).astype(np.float32)
+      out["anchor_px_mask"][b, k] = front & inside & xyz_ok[:, None]
     if ep.keypoints_px is not None and not xyz_ok[0] and out["view_mask"][b, 0] and not aug:
       # No depth: the tracker's pixels still locate the hand in view 0.
       kp = np.asarray(ep.keypoints_px[t], np.float64)

@@ -255,8 +255,9 @@ class Batch:
     geo_valid: ``(B,)`` bool, ``T_base_cam`` and ``J`` exist (robots).
     slot_mask: ``(B, 80)`` bool command slots of the sample's embodiment.
     anchor_px: ``(B, K, 2, 2, 2)`` float32 pixel coordinates (u, v) of p0, p1
-      of each arm in each view at t, divided by S (so in [0, 1] when visible);
-      anchor_px_mask ``(B, K, 2, 2)`` bool.
+      of each arm in each view at t, divided by S (in [0, 1]); anchor_px_mask
+      ``(B, K, 2, 2)`` bool (False behind the camera, outside the image, or
+      without 3-D labels).
     domain: ``(B,)`` int32 index into :data:`DOMAINS`.
     sample_valid: ``(B,)`` bool (False for padding samples).
   """

@@ -1,0 +1,190 @@
+"""Loader: masks of every domain, windows past the end, determinism, view augmentation on the gripper.
+
+The simulated data come from the real generator (scripted experts on the C
+backend, HDF5 store) at one episode per task, for the single arm and the
+human hand: a miniature of the default mixture.
+"""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from ucag_jax import layout
+from ucag_jax.data import generate, loader, schema, store
+from ucag_jax.data import views as views_lib
+
+from _episodes import make_episode
+
+S = 32
+GRIPPER_GEOMS = ("robot/hand_body", "robot/hand_camera_mount", "robot/left_finger_geom", "robot/left_pad",
+                 "robot/right_finger_geom", "robot/right_pad", "robot/link7_geom")
+
+
+@pytest.fixture(scope="module")
+def mixture(tmp_path_factory):
+  root = tmp_path_factory.mktemp("mixture")
+  stats = generate.generate(root, embodiments=("panda", "human_hand"), episodes=2, per_shard=2, scale=1.0,
+                            backend="c", image_size=S, progress=False, tasks=("pick_cube",))
+  return root, stats
+
+
+@pytest.fixture(scope="module")
+def mixture_loader(mixture):
+  root, _ = mixture
+  cfg = loader.LoaderConfig(batch_size=16, n_views=2, image_size=S, colour_jitter=0.0)
+  return loader.Loader(str(root), cfg, seed=3)
+
+
+def test_generator_counts_and_resumes(mixture):
+  root, stats = mixture
+  shards = {s["embodiment"] + s["variant"]: s for s in stats}
+  assert set(shards) == {"panda", "human_hand", "human_handnodepth"}
+  for s in stats:
+    assert s["stored"] >= 1 and s["attempted"] >= s["succeeded"] >= s["stored"]
+  # Resume: every shard is complete, so nothing is re-run (the statistics come back from disk).
+  again = generate.generate(root, embodiments=("panda", "human_hand"), episodes=2, per_shard=2, backend="c",
+                            image_size=S, progress=False, tasks=("pick_cube",))
+  assert again == stats
+  table = generate.report(stats)
+  assert "| panda | pick_cube |" in table and "hours" in table
+
+
+def test_batch_shapes_and_determinism(mixture_loader):
+  b1, b2 = mixture_loader.batch(5), mixture_loader.batch(5)
+  schema.check_batch(b1)
+  for f in dataclasses.fields(b1):
+    np.testing.assert_array_equal(getattr(b1, f.name), getattr(b2, f.name), err_msg=f.name)
+  b3 = mixture_loader.batch(6)
+  assert not np.array_equal(b1.rgb, b3.rgb)
+
+
+def test_domain_masks(mixture_loader):
+  b = mixture_loader.batch(0)
+  for step in range(1, 6):  # enough samples of both domains
+    more = mixture_loader.batch(step)
+    b = schema.Batch(**{f.name: np.concatenate([getattr(b, f.name), getattr(more, f.name)])
+                        for f in dataclasses.fields(b)})
+  human = b.domain == schema.domain_index("human")
+  arm = b.domain == schema.domain_index("single_arm")
+  assert human.any() and arm.any()
+  # Human samples: every command slot masked, no geometry for the translator.
+  assert not b.cmd_mask[human].any() and not b.slot_mask[human].any() and not b.geo_valid[human].any()
+  assert not b.proprio_mask[human].any()
+  # Single arm: exactly the single-arm blocks of commands, the left-arm block of motion.
+  want = layout.command_mask("panda")
+  assert (b.slot_mask[arm] == want).all()
+  assert not b.cmd_mask[arm][..., ~want].any() and b.cmd_mask[arm][..., want].any()
+  right = slice(layout.BLOCK, 2 * layout.BLOCK)
+  assert not b.g_mask[arm][..., right].any() and b.g_mask[arm][..., :9].any()
+  # Fixed cameras (the single arm's front view): the camera block is masked; the human's
+  # egocentric camera moves, so its camera block is supervised.
+  cam = slice(2 * layout.BLOCK, 3 * layout.BLOCK)
+  assert not b.g_mask[arm][..., cam].any()
+  assert b.g_mask[human][..., cam][..., :9].any()
+  assert (b.g[~b.g_mask] == 0).all() and (b.cmd[~b.cmd_mask] == 0).all()
+
+
+def test_padded_steps_past_the_end_are_masked():
+  ep = make_episode(T=12, K=2, S=16)
+  cfg = loader.LoaderConfig(batch_size=2, n_views=2, image_size=16, horizon=30, colour_jitter=0.0, min_length=4)
+  ld = loader.Loader(loader.index_episodes([ep], cfg), cfg)
+  b = ld.make_batch([(ep, 0), (ep, 11)], np.random.default_rng(0))
+  # From t = 0: rows h-1 for h = 1..11 exist (frames 1..11); from t = 11 nothing does.
+  assert b.g_mask[0, :11, :9].all() and not b.g_mask[0, 11:].any()
+  assert not b.g_mask[1].any()
+  # Commands: row h is the target sent at t + h, so rows 0..11 exist from t = 0 and row 0 from t = 11.
+  assert b.cmd_mask[0, :12][:, ep.command_mask].all() and not b.cmd_mask[0, 12:].any()
+  assert b.cmd_mask[1, 0][ep.command_mask].all() and not b.cmd_mask[1, 1:].any()
+  np.testing.assert_allclose(b.cmd[0, :12][:, ep.command_mask], ep.command[:12][:, ep.command_mask])
+  # A padding sample (batch_size 2, one sample given) is fully masked.
+  b1 = ld.make_batch([(ep, 3)], np.random.default_rng(0))
+  assert not b1.sample_valid[1] and not b1.g_mask[1].any() and not b1.view_mask[1].any()
+
+
+def test_exclusions_are_counted_and_named():
+  good = make_episode(T=12)
+  short = make_episode(T=3, seed=1)
+  failed = make_episode(T=12, seed=2)
+  failed = failed.replace(meta=dataclasses.replace(failed.meta, success=False))
+  bad = make_episode(T=12, seed=3)
+  bad = bad.replace(proprio=bad.proprio[:, :40])  # wrong shape
+  cfg = loader.LoaderConfig(batch_size=2, image_size=16, min_length=8)
+  index = loader.index_episodes([good, short, failed, bad], cfg)
+  assert len(index.entries) == 1
+  assert index.excluded == {"too_short": 1, "failed": 1, "unreadable": 1}
+  assert "mem/3" in index.excluded_names["unreadable"]
+  assert "excluded (too_short): 1" in index.summary()
+  with pytest.raises(ValueError, match="no usable episodes"):
+    loader.Loader(loader.index_episodes([short], cfg), cfg)
+
+
+def test_corrupt_shard_is_skipped_and_counted(mixture, tmp_path):
+  root, _ = mixture
+  import shutil
+  copy = tmp_path / "copy"
+  shutil.copytree(root, copy)
+  victim = sorted(copy.glob("*.h5"))[0]
+  with open(victim, "r+b") as f:
+    f.seek(100)
+    f.write(b"\x00garbage" * 64)
+  cfg = loader.LoaderConfig(batch_size=4, image_size=S)
+  with pytest.warns(UserWarning):
+    index = loader.index_store(str(copy), cfg)
+  assert sum(n for r, n in index.excluded.items() if r.startswith("unreadable")) == 1
+  assert any(victim.name in n for names in index.excluded_names.values() for n in names)
+  assert index.entries  # the other shards still load
+
+
+def _episode(root, embodiment):
+  ds = store.open_dataset(root)
+  entry = next(e for e in ds.episodes if e.embodiment == embodiment)
+  return ds.read(entry)
+
+
+def test_view_augmentation_labels_land_on_the_gripper(mixture):
+  """Re-sampled camera: the re-rendered image is that camera's, and p0/p1 project onto the gripper."""
+  root, _ = mixture
+  ep = _episode(root, "panda")
+  cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=64, colour_jitter=0.0, view_aug_prob=1.0,
+                            view_aug_shift_m=0.03, view_aug_rot_rad=0.05)
+  ld = loader.Loader(loader.index_episodes([ep], cfg), cfg, seed=0)
+  rnd = views_lib.scene_renderer("panda", 64)
+  m = rnd.model
+  gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+  grip_ids = {gid(n) for n in GRIPPER_GEOMS}
+  fingers = [[gid(f"robot/{side}_finger_geom"), gid(f"robot/{side}_pad")] for side in ("left", "right")]
+  ts = np.linspace(0, ep.length - 1, 8).astype(int)
+  b = ld.make_batch([(ep, int(t)) for t in ts], np.random.default_rng(1))
+  checked = 0
+  for i, t in enumerate(ts):
+    T_world_base = ep.T_world_cam[t, 0].astype(np.float64) @ np.linalg.inv(ep.T_base_cam[t, 0].astype(np.float64))
+    T_new = T_world_base @ b.T_base_cam[i].astype(np.float64)
+    assert not np.allclose(T_new, ep.T_world_cam[t, 0], atol=1e-4)  # the camera did move
+    K64 = ep.K[t, 0] * (64 / ep.meta.image_size)
+    K64[2, 2] = 1.0
+    rgb, depth = rnd.render(ep.qpos[t:t + 1], T_new[None], K64[None], None if ep.mocap_pos is None else
+                        ep.mocap_pos[t:t + 1], None if ep.mocap_quat is None else ep.mocap_quat[t:t + 1])
+    assert np.abs(rgb[0].astype(int) - b.rgb[i, 0].astype(int)).max() <= 1  # float32 rounding at most
+    ids = rnd.geom_ids(ep.qpos[t:t + 1], T_new[None], K64[None])[0]
+    jj, ii = np.meshgrid(np.arange(64) + 0.5, np.arange(64) + 0.5)  # pixel centres (u, v)
+    # p1 (grasp centre) sits midway between the fingers: the midpoint of the two fingers'
+    # pixel centroids in the re-rendered image is where it appears.
+    if b.anchor_px_mask[i, 0, 0, 1]:
+      left = np.isin(ids, fingers[0])
+      right = np.isin(ids, fingers[1])
+      if left.sum() >= 2 and right.sum() >= 2:
+        mid = 0.5 * np.array([jj[left].mean() + jj[right].mean(), ii[left].mean() + ii[right].mean()])
+        err_px = np.hypot(*(mid - b.anchor_px[i, 0, 0, 1] * 64))
+        assert err_px <= 1.5, f"frame {t}: p1 is {err_px:.2f} px from the fingers' midpoint"
+        checked += 1
+    # p0 (wrist) lies inside the wrist/hand geoms: one of them is within 1.5 px of its pixel.
+    if b.anchor_px_mask[i, 0, 0, 0]:
+      u, v = b.anchor_px[i, 0, 0, 0] * 64
+      near = (jj - u) ** 2 + (ii - v) ** 2 <= 1.5 ** 2
+      z_m = (np.linalg.inv(T_new) @ np.append(ep.p0_world[t, 0].astype(np.float64), 1.0))[2]
+      if depth[0][near].max() >= z_m - 0.06:  # not hidden behind another part of the arm
+        assert set(ids[near].tolist()) & grip_ids, f"frame {t}: no wrist/hand geom within 1.5 px of p0"
+        checked += 1
+  assert checked >= 6
