@@ -95,6 +95,8 @@ _DOWN = jnp.array([0.0, 0.0, -1.0])
 _BI_ABOVE_M = 0.10  # approach height above the grasp point
 _BI_CARRY_Z_M = 0.90  # carrying height of a held cube's centre (world z)
 _BI_MID_Y_M = -0.019  # the arms' mounting line (world y): the handover point's y
+_BI_HANDOVER_Z_M = 0.90  # the held cube's centre at the handover (world z)
+_BI_HANDOVER_X_M = -0.08  # the handover point's x: nearer the left arm (ARX: the middle is at its reach)
 
 
 def plan_handover_block(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -103,8 +105,8 @@ def plan_handover_block(scene, task, params, p1_world, R_world, qpos) -> scripte
   lets go and backs off upwards."""
   cube, yaw = _obj_pose(scene, qpos, _BI_CUBES, params.choice[0])
   grasp_l = cube + jnp.array([0.0, 0.0, 0.008])  # pads on the upper part: room for the right jaws
-  mid = jnp.array([0.0, _BI_MID_Y_M, _BI_CARRY_Z_M])
-  take_r = mid + jnp.array([0.006, 0.0, -0.008 - 0.004])  # right p1 on the lower part of the held cube
+  mid = jnp.array([_BI_HANDOVER_X_M, _BI_MID_Y_M, _BI_HANDOVER_Z_M])
+  take_r = mid + jnp.array([0.006, 0.0, 0.0])  # right jaws across the y faces, the left's on the x faces
   ph = _Phases(p1_world, R_world)
   ph.add(25, left=grasp_l + _BI_ABOVE_M * _E_Z, right=take_r + jnp.array([0.14, 0.0, 0.0]), approach=(_DOWN, None))
   ph.add(10, align=(True, False))
