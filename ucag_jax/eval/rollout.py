@@ -1,0 +1,384 @@
+"""The closed loop: observe (render) → policy → a (H, 80) chunk → execute k steps → repeat.
+
+One call of :func:`evaluate` runs a batch of B episodes of one
+(embodiment, task[, perturbation]) to ``max_steps`` control steps. At every
+re-planning point (every ``policy.k`` steps) the environments are observed
+through :func:`observe_one` (the env's observation with the episode's
+perturbed camera, lights and background, and the post-render noise), the
+policy returns a chunk ``(B, k, 80)`` of joint position targets plus a mask
+``(B, 80)`` (the embodiment's command mask), and its ``k`` steps are executed.
+
+Success: an episode succeeds if the task's check (``EnvState.success``)
+holds at *any* control step (``ever``, like LIBERO's stop-on-success);
+the check at the last step (``final``) is reported too.
+
+Backends: ``"c"`` — a Python loop over re-planning points with the jitted
+batched policy and observation; ``"mjx"`` — the whole episode is one jitted
+``lax.scan`` over re-planning points (an inner scan over the k steps),
+observations from the MJX data poses, vmapped over environments.
+
+Determinism: an episode is a function of its seed (layout, camera path,
+perturbation draws); the policies are deterministic (no sampling).
+
+Perturbations (one family per batch, :mod:`ucag_jax.sim.perturb`) act where
+they act in the world: ``camera`` moves view 0's camera (pose and intrinsics
+used for rendering and for ``T_base_cam``), ``robot`` the initial joint state
+(and its targets), ``language`` the instruction bytes, ``light`` the render
+lights, ``background`` the background geoms' colours and a pattern after
+rendering, ``noise`` the rendered image, ``layout`` the initial object poses
+(and the task parameters that record them).
+
+Shapes: B environments, K views, S image side, H horizon, k executed steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from ucag_jax import _pytree
+from ucag_jax import anchors as anchors_lib
+from ucag_jax import geometry
+from ucag_jax import kinematics
+from ucag_jax import layout
+from ucag_jax import translation
+from ucag_jax.data import schema
+from ucag_jax.sim import envs as envs_lib
+from ucag_jax.sim import perturb as perturb_lib
+from ucag_jax.sim import render
+from ucag_jax.sim import tasks as tasks_lib
+
+#: Control-step limit per task family (20 Hz).
+MAX_STEPS = {"single_arm": 200, "bimanual": 300, "humanoid": 300}
+DEFAULT_K = 5
+
+
+# ---- per-episode setup -------------------------------------------------------------------------
+@_pytree.dataclass
+class EvalSetup:
+  """What a perturbation changes in one episode's observations (a leading B when batched).
+
+  Attributes:
+    cam_delta: ``(4, 4)`` ``T_cam_cam'`` applied to view 0's pose every step.
+    K0: ``(3, 3)`` view 0's intrinsics.
+    lights: :class:`render.Lights` of the episode.
+    geom_rgba: ``(G, 4)`` render colours (background family).
+    text: ``(L,)`` uint8 instruction bytes; text_mask ``(L,)`` bool.
+    post_key: ``(2,)`` PRNG key of the post-render family.
+  """
+
+  cam_delta: jax.Array
+  K0: jax.Array
+  lights: Any
+  geom_rgba: jax.Array
+  text: jax.Array
+  text_mask: jax.Array
+  post_key: jax.Array
+
+
+def scene_info(env) -> perturb_lib.SceneInfo:
+  """The :class:`perturb.SceneInfo` of an env's scene (background, region, objects, limits)."""
+  sc = env.scene
+  lo, hi = sc.regions.get("workspace", sc.table_xy)
+  return perturb_lib.SceneInfo(
+      background_geom_ids=perturb_lib.geom_ids_by_prefix(env.model, ("floor", "table")) + (-1,),
+      region_xy=(float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])),
+      rest_z_m=tuple(float(sc.table_top_z + o.rest_z) for o in sc.object_info),
+      target_world=(0.0, 0.0, float(sc.table_top_z)),
+      q_lo=np.asarray(env.robot.q_lo), q_hi=np.asarray(env.robot.q_hi))
+
+
+def episode_perturbation(p: perturb_lib.Perturbation | None, seed: int) -> perturb_lib.Perturbation | None:
+  """Episode ``seed``'s draw of ``p`` (its own key per episode)."""
+  return None if p is None else dataclasses.replace(p, seed=int(p.seed) + int(seed))
+
+
+def _distractors(info: perturb_lib.SceneInfo, obj_qpos: np.ndarray) -> tuple[bool, ...]:
+  """Objects parked off the task region (unused by the task) count as distractors."""
+  x0, x1, y0, y1 = info.region_xy
+  x, y = obj_qpos[:, 0], obj_qpos[:, 1]
+  inside = (x > x0 - 0.25) & (x < x1 + 0.25) & (y > y0 - 0.25) & (y < y1 + 0.25) & (obj_qpos[:, 2] > 0.0)
+  return tuple(bool(v) for v in ~inside)
+
+
+def _c_reset_from(env, params, qpos, cam_path, ctrl) -> envs_lib.EnvState:
+  """C backend: a batch started from given qpos/ctrl (the env's own reset, with overrides)."""
+  m, d = env.model, env._scratch
+  B = qpos.shape[0]
+  phys = np.zeros((B, env.nstate))
+  if m.nmocap:
+    mpos, mquat = (np.asarray(x, np.float64) for x in env._mocap_batch(jnp.asarray(cam_path), jnp.zeros(B)))
+  qout = np.zeros_like(qpos)
+  for b in range(B):
+    mujoco.mj_resetData(m, d)
+    d.qpos[:], d.ctrl[:] = qpos[b], ctrl[b]
+    if m.nmocap:
+      d.mocap_pos[:], d.mocap_quat[:] = mpos[b], mquat[b]
+    mujoco.mj_forward(m, d)
+    mujoco.mj_getState(m, d, phys[b], envs_lib._STATE_SPEC)
+    qout[b] = d.qpos
+  ok = np.asarray(env._success(params, jnp.asarray(qout)))
+  return envs_lib.EnvState(physics=phys, qpos=qout, ctrl=ctrl, task=params, cam_path=cam_path,
+                           step=np.zeros(B, np.int32), success=ok, ever_success=ok.copy())
+
+
+def _mjx_reset_from_one(env, params, qpos, cam_path, ctrl) -> envs_lib.EnvState:
+  """MJX: one environment started from given qpos/ctrl (pure)."""
+  mjx = env._mjx
+  d = mjx.make_data(env.mjx_model)
+  mpos, mquat = env._mocap_at(cam_path, jnp.zeros(()), d.mocap_pos, d.mocap_quat)
+  d = d.replace(qpos=qpos.astype(d.qpos.dtype), ctrl=ctrl.astype(d.ctrl.dtype), mocap_pos=mpos, mocap_quat=mquat)
+  d = mjx.camlight(env.mjx_model, mjx.com_pos(env.mjx_model, mjx.kinematics(env.mjx_model, d)))
+  ok = env.task.success(env.static, params, d.qpos)
+  return envs_lib.EnvState(physics=d, qpos=d.qpos, ctrl=d.ctrl, task=params, cam_path=cam_path,
+                           step=jnp.zeros((), jnp.int32), success=ok, ever_success=ok)
+
+
+def _view0(env, qpos_b):
+  """View 0's ``T_world_cam (4, 4)`` and ``K (3, 3)`` at the reset pose (host, C MuJoCo)."""
+  m, d = env.model, mujoco.MjData(env.model)
+  d.qpos[:] = qpos_b
+  mujoco.mj_kinematics(m, d)
+  mujoco.mj_camlight(m, d)
+  c = int(env.camera_ids[0])
+  T = render.camera_pose(jnp.asarray(d.cam_xpos[c]), jnp.asarray(d.cam_xmat[c].reshape(3, 3)))
+  K = render.camera_intrinsics(env.render_model, c, env.image_size)
+  return np.asarray(T), np.asarray(K)
+
+
+def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
+  """Reset a batch of episodes with their perturbations applied.
+
+  Args:
+    env: the :class:`~ucag_jax.sim.envs.Env`.
+    seeds: ``(B,)`` integer episode seeds.
+    perturbation: the item's :class:`perturb.Perturbation` (its seed a base) or None.
+    instructions: override the instruction texts (default: paraphrase 0).
+
+  Returns:
+    ``(state, setup, instructions)``: the batched EnvState, :class:`EvalSetup`
+    (leading B), and the B instruction strings actually given to the policy.
+  """
+  from ucag_jax.data import experts  # noqa: PLC0415
+  seeds = [int(s) for s in seeds]
+  keys = jnp.asarray(experts.seed_keys(seeds))
+  params, qpos, cam_path = jax.vmap(env._initial)(keys)
+  params = jax.tree_util.tree_map(np.asarray, params)
+  qpos, cam_path = np.array(qpos, np.float64), np.asarray(cam_path, np.float64)
+  B = len(seeds)
+  ctrl = np.broadcast_to(env.scene.home_ctrl, (B, env.model.nu)).astype(np.float64).copy()
+  info = scene_info(env)
+  T0, K0 = _view0(env, env.scene.home_qpos)
+  cfg = env.render_config
+  rm = env.render_model
+  setups, texts = [], []
+  robot = env.robot
+  adr = np.asarray(robot.slot_qpos_adr)
+  cmask = np.asarray(robot.command_mask)
+  obj_adr = list(env.static.object_qpos_adr)
+  for b in range(B):
+    p = episode_perturbation(perturbation, seeds[b])
+    one = jax.tree_util.tree_map(lambda x: x[b], params)
+    task_text = env.task.instruction(one, 0) if instructions is None else instructions[b]
+    es = perturb_lib.EpisodeSetup(
+        T_world_cam=jnp.asarray(T0), K=jnp.asarray(K0),
+        init_state=jnp.asarray(np.where(cmask, qpos[b][adr], 0.0)), state_mask=jnp.asarray(cmask),
+        obj_qpos=jnp.asarray(np.asarray(one.object_qpos, np.float64)), lights=cfg.lights, render_model=rm,
+        instruction=task_text, heldout_paraphrases=env.task.instructions(one, heldout=True))
+    if p is not None:
+      pinfo = info
+      if p.family == "layout":
+        pinfo = dataclasses.replace(info, distractor_mask=_distractors(info, np.asarray(one.object_qpos)))
+      es = perturb_lib.apply(p, es, pinfo)
+      if p.family == "robot":
+        s80 = np.asarray(es.init_state, np.float64)
+        qpos[b][adr[cmask]] = s80[cmask]
+        ctrl[b] = np.asarray(env._targets(jnp.asarray(ctrl[b]), jnp.asarray(s80), jnp.asarray(cmask)))
+      if p.family == "layout":
+        oq = np.asarray(es.obj_qpos, np.float64)
+        params = params.replace(object_qpos=params.object_qpos.copy())
+        params.object_qpos[b] = oq
+        for i, a in enumerate(obj_adr):
+          qpos[b][a:a + 7] = oq[i]
+    text, tmask = schema.text_bytes(es.instruction)
+    texts.append(es.instruction)
+    delta = np.asarray(geometry.se3_inverse(jnp.asarray(T0)) @ es.T_world_cam)
+    key = (p or perturb_lib.Perturbation("noise", 0.0, seeds[b])).key()
+    setups.append(EvalSetup(cam_delta=delta.astype(np.float32), K0=np.asarray(es.K, np.float32),
+                            lights=jax.tree_util.tree_map(np.asarray, es.lights),
+                            geom_rgba=np.asarray(es.render_model.geom_rgba, np.float32),
+                            text=np.asarray(text), text_mask=np.asarray(tmask), post_key=np.asarray(key)))
+  setup = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *setups)
+  if env.backend == "mjx":
+    state = jax.jit(jax.vmap(lambda pa, q, c, u: _mjx_reset_from_one(env, pa, q, c, u)))(
+        params, jnp.asarray(qpos), jnp.asarray(cam_path), jnp.asarray(ctrl))
+  else:
+    state = _c_reset_from(env, params, qpos, cam_path, ctrl)
+  return state, setup, texts
+
+
+# ---- observation ----------------------------------------------------------------------------------
+def observe_one(env, setup: EvalSetup, post, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat) -> envs_lib.Obs:
+  """One environment's :class:`~ucag_jax.sim.envs.Obs` under its :class:`EvalSetup` (pure).
+
+  ``post``: ``None`` or a static ``(family, severity, background_ids)`` for the
+  post-render families (``noise``, ``background``).
+  """
+  robot = env.robot
+  state80 = anchors_lib.state_from_qpos(robot, qpos)
+  q = kinematics.q_from_qpos(robot.chain, qpos)
+  pos, R = kinematics.fk(robot.chain, q)
+  J = translation.anchor_jacobian(robot.chain, q, robot)
+  T_world_base = geometry.se3_from_rt(R[anchors_lib.SITE_BASE], pos[anchors_lib.SITE_BASE])
+  p0, p1 = pos[jnp.array([1, 4])], pos[jnp.array([2, 5])]
+  R_m, grip = R[jnp.array([3, 6])], anchors_lib.gripper_openness(robot, state80)
+  T_base_world = geometry.se3_inverse(T_world_base)
+  cams = jnp.asarray(env.camera_ids)
+  T_wc = jax.vmap(render.camera_pose)(cam_xpos[cams], cam_xmat[cams])
+  Ks = jax.vmap(lambda c: render.camera_intrinsics(env.render_model, c, env.image_size))(cams)
+  T_wc = T_wc.at[0].set(T_wc[0] @ setup.cam_delta.astype(T_wc.dtype))
+  Ks = Ks.at[0].set(setup.K0.astype(Ks.dtype))
+  rm = env.render_model.replace(geom_rgba=setup.geom_rgba)
+  cfg = env.render_config.replace(lights=setup.lights)
+  frames = jax.vmap(lambda T, K: render.render(rm, cfg, geom_xpos.astype(jnp.float32), geom_xmat.astype(jnp.float32),
+                                               T.astype(jnp.float32), K.astype(jnp.float32)))(T_wc, Ks)
+  rgb = frames.rgb
+  if post is not None:
+    fam, sev, ids = post
+    if fam == "noise":
+      rgb = jax.vmap(lambda im: perturb_lib.perturb_image(setup.post_key, im, sev))(rgb)
+    elif fam == "background":
+      k = jax.random.split(setup.post_key)[1]
+      rgb = jax.vmap(lambda im, g: perturb_lib.pattern_background(k, im, g, jnp.asarray(ids, jnp.int32), sev))(
+          rgb, frames.geom_id)
+  return envs_lib.Obs(rgb=rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(env.camera_ids), bool),
+                      proprio=state80, proprio_mask=jnp.asarray(robot.command_mask),
+                      T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
+                      K=Ks, J=J, p0_world=p0, p1_world=p1, R_world=R_m, gripper=grip)
+
+
+def post_spec(env, perturbation) -> tuple | None:
+  """The static post-render part of a perturbation (see :func:`observe_one`)."""
+  if perturbation is None or perturbation.family not in ("noise", "background"):
+    return None
+  ids = tuple(scene_info(env).background_geom_ids)
+  return (perturbation.family, float(perturbation.severity), ids)
+
+
+# ---- results ---------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class EpisodeResults:
+  """Host-side outcome of one batch.
+
+  Attributes:
+    seeds: ``(B,)``; success: ``(B,)`` ever succeeded; final_success: ``(B,)``
+    at the last step; first_success_step: ``(B,)`` (-1: never); n_steps: steps run.
+    instructions: the B instructions the policy saw.
+    video: None or ``{"rgb": (V, T, K, S, S, 3), "p0"/"p1": (V, T, 2, 3),
+    "K": (V, T, K, 3, 3), "T_world_cam": (V, T, K, 4, 4)}`` of the first V
+    episodes at each re-planning point; fps the video rate.
+  """
+
+  seeds: np.ndarray
+  success: np.ndarray
+  final_success: np.ndarray
+  first_success_step: np.ndarray
+  n_steps: int
+  instructions: list
+  video: dict | None = None
+  fps: float = envs_lib.CONTROL_HZ
+
+
+def _video_slice(obs, n):
+  return {"rgb": obs.rgb[:n], "p0": obs.p0_world[:n], "p1": obs.p1_world[:n], "K": obs.K[:n],
+          "T_world_cam": obs.T_world_cam[:n]}
+
+
+def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = None, n_video: int = 0,
+             progress=None) -> EpisodeResults:
+  """Run the closed loop for a batch of episodes (module docstring).
+
+  Args:
+    env: an :class:`~ucag_jax.sim.envs.Env` whose image size matches the policy.
+    policy: a :class:`~ucag_jax.eval.policies.Policy`.
+    seeds: ``(B,)`` integer seeds.
+    perturbation: the item's perturbation (its seed a base) or None.
+    max_steps: control-step limit (default :data:`MAX_STEPS` of the task
+      family), rounded up to a multiple of ``policy.k``.
+    n_video: record the first ``n_video`` episodes at each re-planning point.
+    progress: optional callable ``(steps_done)`` called on the C backend.
+  """
+  seeds = np.asarray(seeds, np.int64)
+  B = len(seeds)
+  n_video = min(int(n_video), B)
+  k = int(policy.k)
+  max_steps = int(max_steps or MAX_STEPS[env.task.family])
+  n_plan = math.ceil(max_steps / k)
+  state, setup, texts = start(env, seeds, perturbation)
+  post = post_spec(env, perturbation)
+  obs_fn = jax.vmap(lambda s, *a: observe_one(env, s, post, *a))
+  obs0 = jax.jit(obs_fn)(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
+  ctx = policy.init(env, state, obs0, setup)
+  first = np.full(B, -1, np.int64)
+  if env.backend == "mjx":
+    state, ever, final, first, vid = _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video)
+  else:
+    observe = jax.jit(obs_fn)
+    act = jax.jit(policy.act)
+    frames = []
+    for i in range(n_plan):
+      obs = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
+      if n_video:
+        frames.append(jax.tree_util.tree_map(np.asarray, _video_slice(obs, n_video)))
+      from ucag_jax.sim import scripted  # noqa: PLC0415
+      chunk, mask = act(ctx, obs, jnp.asarray(i * k, jnp.int32), scripted.targets_80(env, jnp.asarray(state.ctrl)))
+      chunk, mask = np.asarray(chunk, np.float64), np.asarray(mask)
+      for j in range(k):
+        state = env.step_batch(state, chunk[:, j], mask)
+        ok = np.asarray(state.success, bool)
+        first = np.where((first < 0) & ok, i * k + j + 1, first)
+      if progress is not None:
+        progress(k)
+    ever, final = np.asarray(state.ever_success, bool), np.asarray(state.success, bool)
+    vid = jax.tree_util.tree_map(lambda *xs: np.stack(xs, 1), *frames) if frames else None
+  return EpisodeResults(seeds=seeds, success=np.asarray(ever, bool), final_success=np.asarray(final, bool),
+                        first_success_step=np.asarray(first), n_steps=n_plan * k, instructions=texts,
+                        video=vid, fps=envs_lib.CONTROL_HZ / k)
+
+
+def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video):
+  """The MJX episode: one jitted ``lax.scan`` over re-planning points."""
+  from ucag_jax.sim import scripted  # noqa: PLC0415
+  step = jax.vmap(env.step_one)
+
+  def plan(carry, i):
+    s, first = carry
+    d = s.physics
+    obs = obs_fn(setup, d.qpos, d.geom_xpos, d.geom_xmat, d.cam_xpos, d.cam_xmat)
+    chunk, mask = policy.act(ctx, obs, i * k, scripted.targets_80(env, s.ctrl))
+
+    def inner(c, j):
+      s, first = c
+      s = step(s, chunk[:, j], mask)
+      first = jnp.where((first < 0) & s.success, i * k + j + 1, first)
+      return (s, first), None
+
+    (s, first), _ = jax.lax.scan(inner, (s, first), jnp.arange(k))
+    return (s, first), (_video_slice(obs, n_video) if n_video else None)
+
+  @jax.jit
+  def episode(state, setup_, ctx_):
+    del setup_, ctx_
+    first = jnp.full(state.step.shape, -1, jnp.int32)
+    return jax.lax.scan(plan, (state, first), jnp.arange(n_plan, dtype=jnp.int32))
+
+  (state, first), vid = episode(state, setup, ctx)
+  if vid is not None:
+    vid = jax.tree_util.tree_map(lambda x: np.swapaxes(np.asarray(x), 0, 1), vid)
+  return state, np.asarray(state.ever_success), np.asarray(state.success), np.asarray(first), vid
