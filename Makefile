@@ -30,6 +30,23 @@ test-slow: $(STAMP)
 data: $(STAMP)
 	$(PY) -m ucag_jax.data.generate $(ARGS)
 
+## train: stage STAGE (1-3) of the recipe with policy preset CONFIG (tiny|base); earlier stages and
+## the default data first if missing; ARGS="steps=200 lr_action=1e-3 --fresh" etc. (python -m ucag_jax.train -h)
+STAGE  ?= 1
+CONFIG ?= tiny
+.PHONY: train
+train: $(STAMP)
+	$(PY) -m ucag_jax.train --stage $(STAGE) --config $(CONFIG) $(ARGS)
+
+## eval-mjx: closed-loop evaluation on the suites (quick by default: 1 episode per item, 100 steps; FULL=1: 50 episodes)
+## CKPT= (default assets/checkpoints/reference, else runs/train/stage3) SUITE=all|NAME BACKEND=c|mjx MODE=learned|analytic|oracle
+SUITE   ?= all
+BACKEND ?=
+MODE    ?= learned
+.PHONY: eval-mjx
+eval-mjx: $(STAMP)
+	$(PY) -m ucag_jax.eval --suite $(SUITE) --mode $(MODE) $(if $(CKPT),--ckpt $(CKPT)) $(if $(BACKEND),--backend $(BACKEND)) $(if $(FULL),--full) $(ARGS)
+
 ## bench: the benchmarks under experiments/ (each prints a table)
 bench: $(STAMP)
 	$(PY) experiments/bench_geometry.py --max-batch 65536

@@ -300,6 +300,16 @@ def _video_slice(obs, n):
           "T_world_cam": obs.T_world_cam[:n]}
 
 
+_CACHE: dict = {}
+
+
+def _cached(key, make):
+  """Jitted functions per (env, policy, post-render spec): one compile per env, not per batch."""
+  if key not in _CACHE:
+    _CACHE[key] = make()
+  return _CACHE[key]
+
+
 def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = None, n_video: int = 0,
              progress=None) -> EpisodeResults:
   """Run the closed loop for a batch of episodes (module docstring).
@@ -323,14 +333,14 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
   state, setup, texts = start(env, seeds, perturbation)
   post = post_spec(env, perturbation)
   obs_fn = jax.vmap(lambda s, *a: observe_one(env, s, post, *a))
-  obs0 = jax.jit(obs_fn)(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
+  observe = _cached(("obs", id(env), post), lambda: jax.jit(obs_fn))
+  obs0 = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
   ctx = policy.init(env, state, obs0, setup)
   first = np.full(B, -1, np.int64)
   if env.backend == "mjx":
     state, ever, final, first, vid = _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video)
   else:
-    observe = jax.jit(obs_fn)
-    act = jax.jit(policy.act)
+    act = _cached(("act", id(env), id(policy)), lambda: jax.jit(policy.act))
     frames = []
     for i in range(n_plan):
       obs = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))

@@ -1,0 +1,119 @@
+"""``python -m ucag_jax.eval``: closed-loop evaluation of a checkpoint on the suites.
+
+::
+
+  python -m ucag_jax.eval [--ckpt PATH] [--suite all|NAME[,NAME]] [--backend c|mjx] [--full]
+      [--episodes N] [--mode learned|analytic|oracle] [--k 5] [--max-steps N] [--videos 1] [--out DIR]
+
+Default (quick) size: :data:`suites.QUICK_EPISODES` episode(s) per item, the
+perturbation suite on its first task only, :data:`QUICK_MAX_STEPS` control
+steps — sized for a 2-core CPU in about 10 minutes over every suite. ``--full``:
+:data:`suites.FULL_EPISODES` per item, every perturbed task, the task's full
+step limit. Writes ``runs/eval/<stamp>/report.md``, ``success.png``, mp4s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+DEFAULT_CKPT = "assets/checkpoints/reference"
+FALLBACK_CKPT = "runs/train/stage3"
+QUICK_MAX_STEPS = 100
+QUICK_EPISODES = 1
+
+
+def resolve_ckpt(path: str | None) -> str:
+  """``--ckpt``, else the reference checkpoint, else ``runs/train/stage3``; a clear error if none."""
+  if path:
+    if not os.path.exists(path):
+      raise SystemExit(f"checkpoint {path} does not exist (pass CKPT= / --ckpt a step_*.npz or its directory)")
+    return path
+  for p in (DEFAULT_CKPT, FALLBACK_CKPT):
+    if os.path.exists(p) and (os.path.isfile(p) or any(f.endswith(".npz") for f in os.listdir(p))):
+      return p
+  raise SystemExit(f"no checkpoint: neither {DEFAULT_CKPT} nor {FALLBACK_CKPT} holds one; run "
+                   "`make train STAGE=3` or pass CKPT=PATH (or --mode oracle to check the harness)")
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(prog="python -m ucag_jax.eval", description=__doc__,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
+  ap.add_argument("--ckpt", default=None)
+  ap.add_argument("--suite", default="all")
+  ap.add_argument("--backend", default=None, choices=("c", "mjx"))
+  ap.add_argument("--full", action="store_true")
+  ap.add_argument("--episodes", type=int, default=None)
+  ap.add_argument("--mode", default="learned", choices=("learned", "analytic", "oracle"))
+  ap.add_argument("--k", type=int, default=5, help="chunk steps executed before re-planning (learned modes)")
+  ap.add_argument("--max-steps", type=int, default=None)
+  ap.add_argument("--videos", type=int, default=1, help="episodes per item written as mp4")
+  ap.add_argument("--image-size", type=int, default=None, help="oracle mode only (default 64)")
+  ap.add_argument("--out", default=None)
+  a = ap.parse_args(argv)
+
+  from tqdm import tqdm  # noqa: PLC0415
+  from ucag_jax.eval import policies, report, rollout, suites  # noqa: PLC0415
+  from ucag_jax.sim import envs, tasks  # noqa: PLC0415
+
+  chosen = suites.resolve(a.suite)
+  params = cfg = None
+  ckpt = "-"
+  if a.mode != "oracle":
+    ckpt_path = resolve_ckpt(a.ckpt)
+    params, cfg, ckpt = policies.load_checkpoint(ckpt_path)
+  size = cfg.image_size if cfg is not None else (a.image_size or 64)
+  n_ep = a.episodes or (suites.FULL_EPISODES if a.full else QUICK_EPISODES)
+  max_steps = a.max_steps or (None if a.full else QUICK_MAX_STEPS)
+  backend = a.backend or envs.default_backend()
+  work = []
+  for s in chosen:
+    items = s.items
+    if s.name == "perturb" and not a.full:
+      first = items[0].task
+      items = tuple(i for i in items if i.task == first)
+    work += [(s.name, i) for i in items]
+  out = a.out or os.path.join("runs", "eval", report.stamp())
+  os.makedirs(out, exist_ok=True)
+  print(f"eval: {len(work)} items x {n_ep} episode(s), backend {backend}, mode {a.mode}, "
+        f"max steps {max_steps or 'task default'} ({'full' if a.full else 'quick: pass --full / FULL=1 for 50 episodes'}), "
+        f"checkpoint {ckpt}, out {out}", flush=True)
+  env_cache, pol_cache, rows = {}, {}, []
+  bar = tqdm(total=len(work) * n_ep, unit="ep", dynamic_ncols=True)
+  for suite_name, item in work:
+    ekey = (item.embodiment, item.task)
+    if ekey not in env_cache:
+      env_cache[ekey] = envs.Env(item.embodiment, tasks.get_task(item.task), backend=backend, image_size=size)
+    env = env_cache[ekey]
+    if ekey not in pol_cache:
+      pol_cache[ekey] = (policies.OraclePolicy(env) if a.mode == "oracle"
+                         else policies.LearnedPolicy(params, cfg, a.mode, k=a.k))
+    pol = pol_cache[ekey]
+    bar.set_description(f"{suite_name}:{item.name}")
+    t0 = time.time()
+    res = rollout.evaluate(env, pol, item.seeds(n_ep), perturbation=item.perturbation, max_steps=max_steps,
+                           n_video=a.videos)
+    rows.append(report.Row(suite_name, item.embodiment, item.task, item.family, int(res.success.sum()), n_ep,
+                           int(res.final_success.sum()), time.time() - t0))
+    for b in range(min(a.videos, n_ep)):
+      name = f"{suite_name}_{item.name.replace('/', '_').replace('+', '_').replace('@', '')}_ep{b}.mp4"
+      report.write_video(os.path.join(out, name), res.video, b, res.fps, env.robot.arm_valid,
+                         f"{item.task} {'ok' if res.success[b] else 'fail'}")
+    bar.update(n_ep)
+  bar.close()
+  meta = {"checkpoint": ckpt, "mode": a.mode, "backend": backend, "episodes per item": n_ep,
+          "size": "full" if a.full else "quick (few episodes; --full for 50 per item)",
+          "max control steps": max_steps or "task default (rollout.MAX_STEPS)", "k (steps per chunk)":
+          1 if a.mode == "oracle" else a.k, "image size": size}
+  path = report.write_report(out, rows, meta)
+  print(open(path).read().split("![")[0])
+  print(f"report: {path}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
