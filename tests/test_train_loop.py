@@ -340,3 +340,57 @@ def test_shard_batch_single_device_and_distributed_noop(monkeypatch):
   assert b.proprio.shape == (B, 80) and mesh.axis_names == ("data",)
   with pytest.raises(ValueError, match="same leading batch axis"):
     sharding.shard_batch({"a": np.zeros((4, 2)), "b": np.zeros((3,))}, mesh)
+
+
+# ----------------------------------------------------------------------------- stages
+
+def test_stage_config_overrides_and_defaults():
+  from ucag_jax.train import stages
+  cfg = stages.parse_overrides(stages.TrainConfig(stage=2, config="tiny"),
+                               ["steps=40", "width=64", "policy.depth=2", "data.colour_jitter=0.0",
+                                "lr_action=1e-3"])
+  assert cfg.steps == 40 and dict(cfg.policy) == {"depth": 2, "width": 64}
+  assert dict(cfg.data) == {"colour_jitter": 0.0}
+  r = cfg.resolved()
+  d2, d1 = stages.DEFAULTS[(2, "tiny")], stages.DEFAULTS[(1, "tiny")]
+  assert (r.lr_action, r.lr_backbone, r.batch_size, r.warmup_steps) == (1e-3, d2.lr_backbone, d2.batch_size, 4)
+  assert r.run_dir == os.path.join("runs/train", "stage2")
+  prev = cfg.for_stage(1).resolved()  # stage 1 keeps the overrides but its own defaults
+  assert (prev.steps, prev.lr_backbone, prev.batch_size) == (40, d1.lr_backbone, d1.batch_size)
+  lc = r.loader_config()
+  pc = r.policy_config()
+  assert (lc.batch_size, lc.n_views, lc.image_size, lc.horizon, lc.colour_jitter) == (
+      d2.batch_size, pc.n_views, pc.image_size, pc.horizon, 0.0)
+  assert r.optim_config().total_steps == 40
+  with pytest.raises(ValueError, match="unknown override 'bogus'"):
+    stages.parse_overrides(cfg, ["bogus=1"])
+  with pytest.raises(ValueError, match="not key=value"):
+    stages.parse_overrides(cfg, ["steps"])
+  with pytest.raises(ValueError, match="override batch_size= instead"):
+    stages.parse_overrides(cfg, ["data.batch_size=4"]).loader_config()
+
+
+_SMALL_POLICY = ["width=32", "depth=1", "n_heads=2", "text_layers=0", "image_size=16", "action_width=32",
+                 "action_heads=4", "aux_heads=2", "n_pool_queries=2", "motion_mult=1"]
+
+
+@pytest.mark.slow
+def test_stage_chain_end_to_end(tmp_path):
+  """Stage 2 on a synthetic store trains stage 1 first; stage 2 leaves the backbone bit-identical."""
+  from _episodes import make_episode
+  from ucag_jax.data import store
+  from ucag_jax.train import stages
+  eps = [make_episode(T=40, K=2, S=16, seed=i) for i in range(3)]
+  store.write_shard(str(tmp_path / "data"), store.shard_name(0), eps)
+  over = ["steps=2", "batch_size=2", "ckpt_every=1", f"run_root={tmp_path / 'runs'}",
+          f"data_root={tmp_path / 'data'}"] + _SMALL_POLICY
+  cfg = stages.parse_overrides(stages.TrainConfig(stage=2), over)
+  path = stages.run_stage(cfg, progress=False, tensorboard=False)
+  s1 = ckpt.restore(str(tmp_path / "runs" / "stage1"))
+  s2 = ckpt.restore(path)
+  assert s1.step == 2 and s2.step == 2 and s2.config["parent"] == s1.path
+  for k in ("backbone", "motion_head", "aux_head"):
+    jax.tree_util.tree_map(np.testing.assert_array_equal, s2.params[k], s1.params[k])
+  assert stages.run_stage(cfg, progress=False, tensorboard=False) == path  # already trained
+  with pytest.raises(ckpt.CheckpointError, match="already trained with other settings"):
+    stages.run_stage(stages.parse_overrides(cfg, ["steps=3"]), progress=False, tensorboard=False)

@@ -81,8 +81,16 @@ def init_state(params: Any, optimizer: optax.GradientTransformation, key: jax.Ar
                     step=jnp.asarray(step, jnp.int32), key=key)
 
 
-def _where_tree(ok, new, old):
-  return jax.tree_util.tree_map(lambda n, o: jnp.where(ok, n, o), new, old)
+def flat_norm(tree: Any) -> jax.Array:
+  """``()`` float32 global L2 norm of every leaf of ``tree``.
+
+  Through one concatenated vector: XLA:CPU compiles a per-leaf norm whose
+  result feeds every leaf extremely slowly (~100 s for ~120 leaves).
+  """
+  leaves = [jnp.ravel(x).astype(jnp.float32) for x in jax.tree_util.tree_leaves(tree)]
+  if not leaves:
+    return jnp.zeros((), jnp.float32)
+  return jnp.sqrt(jnp.sum(jnp.square(jnp.concatenate(leaves))))
 
 
 def make_train_step(loss_fn: LossFn, optimizer: optax.GradientTransformation, *,
@@ -113,15 +121,16 @@ def make_train_step(loss_fn: LossFn, optimizer: optax.GradientTransformation, *,
     (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, batch, key)
     if trainable is not None:
       grads = jax.tree_util.tree_map(lambda g, t: g if t else jnp.zeros_like(g), grads, trainable)
-    grad_norm = optax.tree.norm(grads)
+    grad_norm = flat_norm(grads)
     ok = jnp.isfinite(loss) & jnp.isfinite(grad_norm)
-    # Zero the gradient of a bad step so the (discarded) update stays finite.
-    safe_grads = jax.tree_util.tree_map(lambda g: jnp.where(ok, g, jnp.zeros_like(g)), grads)
-    updates, opt_state = optimizer.update(safe_grads, state.opt_state, state.params)
-    params = optax.apply_updates(state.params, updates)
-    new_state = state.replace(params=_where_tree(ok, params, state.params),
-                              opt_state=_where_tree(ok, opt_state, state.opt_state),
-                              step=state.step + 1)
+
+    def apply(_):
+      updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+      return optax.apply_updates(state.params, updates), opt_state
+
+    # One scalar branch, not a select per leaf: a bad step keeps params and moments as they were.
+    params, opt_state = jax.lax.cond(ok, apply, lambda _: (state.params, state.opt_state), None)
+    new_state = state.replace(params=params, opt_state=opt_state, step=state.step + 1)
     metrics = {"loss": loss, **dict(aux), "grad_norm": grad_norm,
                "skipped": 1 - ok.astype(jnp.int32)}
     for g, sched in lr_schedules.items():
@@ -235,6 +244,22 @@ class _Progress:
       self.bar.close()
 
 
+def _column_order(row: Mapping[str, Any]) -> list[str]:
+  """step, loss, loss terms, per-group terms (``a/b``), counts, then optimiser/throughput columns."""
+  tail = ("lr_", "grad_norm", "skipped", "samples_per_s")
+  def rank(k):
+    if k == "step":
+      return (0, k)
+    if k == "loss":
+      return (1, k)
+    if k.startswith(tail):
+      return (5, k)
+    if k.startswith("count_"):
+      return (4, k)
+    return (3 if "/" in k else 2, k)
+  return sorted(row, key=rank)
+
+
 class _Logger:
   """CSV rows plus TensorBoard scalars (process 0 only)."""
 
@@ -268,7 +293,7 @@ class _Logger:
     row = {"step": step, **row}
     new = self.fields is None or not os.path.exists(self.path)
     if self.fields is None:
-      self.fields = list(row.keys())
+      self.fields = _column_order(row)
     with open(self.path, "a", newline="") as f:
       w = csv.DictWriter(f, self.fields, extrasaction="ignore", restval="")
       if new:
@@ -276,13 +301,27 @@ class _Logger:
       w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
     if self.tb is not None:
       for k, v in row.items():
-        if k != "step":
+        if k != "step" and math.isfinite(v):  # NaN: a per-domain loss with no samples in the window
           self.tb.add_scalar(f"train/{k}", v, step)
       self.tb.flush()
 
   def close(self):
     if self.tb is not None:
       self.tb.close()
+
+
+def _window_means(window: list[dict[str, float]]) -> dict[str, float]:
+  """Mean of each metric over the logging window; a metric ``m`` with a ``count_m`` is weighted by it
+  (per-domain losses of batches without that domain do not dilute the mean; no samples → NaN)."""
+  row = {}
+  for k in window[-1]:
+    vals = np.array([w[k] for w in window if k in w])
+    cnt = np.array([w.get(f"count_{k}", 1.0) for w in window if k in w])
+    if f"count_{k}" in window[-1]:
+      row[k] = float((vals * cnt).sum() / cnt.sum()) if cnt.sum() > 0 else math.nan
+    else:
+      row[k] = float(vals.mean())
+  return row
 
 
 def _scalar_metrics(m: Mapping[str, Any]) -> dict[str, float]:
@@ -376,7 +415,7 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
           "or raise max_bad_steps.")
     if done % cfg.log_every == 0 or done == cfg.steps:
       dt = max(time.time() - t_window, 1e-9)
-      row = {k: float(np.mean([w[k] for w in window if k in w])) for k in window[-1]}
+      row = _window_means(window)
       row["skipped"] = float(sum(w.get("skipped", 0) for w in window))
       row["skipped_total"] = skipped_total
       row["samples_per_s"] = n_window / dt

@@ -15,6 +15,11 @@ One :class:`OptimConfig` builds the optax transformation for one stage:
 * ``optax.set_to_zero()`` for every parameter whose top-level key the stage
   does not train (label ``"frozen"``): exactly zero updates, no Adam moments.
 
+The transformation runs on a few flat vectors, one per (group, decayed?,
+dtype) segment, not on the ~120 leaves of the policy (:func:`flat_segments`:
+XLA:CPU compile time of clip + AdamW goes from minutes to seconds); the
+updates it returns are per leaf as usual.
+
 Parameters are a dict whose top-level keys name the modules (what
 :func:`ucag_jax.policy.model.init_policy` returns). Which learning-rate group a
 key belongs to is a function ``group_fn(top_key) -> "backbone" | "action"``
@@ -28,6 +33,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from ucag_jax import _pytree
@@ -160,26 +166,83 @@ class OptimConfig:
     return {g: self.schedule(g) for g in LR_GROUPS}
 
   def _adamw(self, group: str) -> optax.GradientTransformation:
-    decay_mask = lambda p: jax.tree_util.tree_map(lambda x: jnp.ndim(x) >= 2, p)  # noqa: E731
-    return optax.adamw(self.schedule(group), b1=float(self.b1), b2=float(self.b2),
-                       eps=float(self.eps), weight_decay=float(self.weight_decay), mask=decay_mask)
+    return optax.adamw(self.schedule(group), b1=float(self.b1), b2=float(self.b2), eps=float(self.eps),
+                       weight_decay=float(self.weight_decay), mask=_decay_mask)
 
   def create(self, params: Any, trainable_groups: Sequence[str],
              group_fn: Optional[GroupFn] = None) -> optax.GradientTransformation:
     """The stage's optax transformation.
 
     Args:
-      params: the parameter pytree (only its structure and top-level keys are used).
+      params: the parameter pytree (only its structure, shapes, dtypes and
+        top-level keys are used).
       trainable_groups: top-level keys this stage trains; every other module is frozen.
       group_fn: top-level key → learning-rate group (default :func:`default_group`).
 
     Returns:
-      ``zero frozen grads → clip_by_global_norm(clip) → per-group AdamW | set_to_zero``.
+      ``zero frozen grads → clip_by_global_norm(clip) → per-group AdamW | set_to_zero``
+      (``optax.multi_transform``), run on one flat vector per (group, decayed?,
+      dtype) segment of the parameters: see :func:`flat_segments`.
     """
     labels = param_labels(params, trainable_groups, group_fn)
+    seg_keys = jax.tree_util.tree_map(
+        lambda l, x: _segment_key(l, jnp.ndim(x) >= 2, jnp.result_type(x)), labels, params)
+    seg_labels = {k: k.split("|")[0] for k in set(jax.tree_util.tree_leaves(seg_keys))}
     mask_frozen = optax.multi_transform(
-        {FROZEN: optax.set_to_zero(), **{g: optax.identity() for g in LR_GROUPS}}, labels)
+        {FROZEN: optax.set_to_zero(), **{g: optax.identity() for g in LR_GROUPS}}, seg_labels)
     per_group = optax.multi_transform(
-        {FROZEN: optax.set_to_zero(), **{g: self._adamw(g) for g in LR_GROUPS}}, labels)
+        {FROZEN: optax.set_to_zero(), **{g: self._adamw(g) for g in LR_GROUPS}}, seg_labels)
     clip = optax.clip_by_global_norm(float(self.clip)) if float(self.clip) > 0 else optax.identity()
-    return optax.chain(mask_frozen, clip, per_group)
+    return flat_segments(optax.chain(mask_frozen, clip, per_group), seg_keys)
+
+
+def _segment_key(label: str, decay: bool, dtype) -> str:
+  return f"{label}|{'decay' if decay else 'nodecay'}|{jnp.dtype(dtype).name}"
+
+
+def _decay_mask(segments: Mapping[str, Any]) -> dict[str, bool]:
+  """Weight decay on segments of matrices (rank ≥ 2 leaves) only."""
+  return {k: k.split("|")[1] == "decay" for k in segments}
+
+
+def flat_segments(inner: optax.GradientTransformation, seg_keys: Any) -> optax.GradientTransformation:
+  """Run ``inner`` on ``{segment: flat vector}`` instead of the leaves of the tree.
+
+  Every leaf whose ``seg_keys`` entry is ``k`` is raveled into segment ``k``
+  (one concatenated vector per key, in leaf order); ``inner``'s updates are
+  cut back into leaves. Why: XLA:CPU compile time grows badly with per-leaf
+  optimiser ops under a global norm (a policy's ~120 leaves: 1-2 minutes for
+  clip + AdamW; a handful of segments: seconds), and one fused vector op per
+  segment is at least as fast at run time on every backend. The optimiser
+  state therefore holds per-segment vectors (checkpointed as such).
+
+  Args:
+    inner: a transformation of ``{segment: (n,)}`` dicts.
+    seg_keys: pytree of strings with the structure of the params.
+  """
+  keys_flat, treedef = jax.tree_util.tree_flatten(seg_keys)
+  order = sorted(set(keys_flat))
+
+  def split(tree):
+    leaves = treedef.flatten_up_to(tree)
+    return {k: jnp.concatenate([jnp.ravel(x) for x, kk in zip(leaves, keys_flat) if kk == k])
+            for k in order}
+
+  def merge(segs, like):
+    leaves = treedef.flatten_up_to(like)
+    offset = {k: 0 for k in order}
+    out = []
+    for x, k in zip(leaves, keys_flat):
+      n = int(np.prod(np.shape(x), dtype=np.int64))
+      out.append(segs[k][offset[k]:offset[k] + n].reshape(np.shape(x)))
+      offset[k] += n
+    return jax.tree_util.tree_unflatten(treedef, out)
+
+  def init(params):
+    return inner.init(split(params))
+
+  def update(updates, state, params=None):
+    u, state = inner.update(split(updates), state, None if params is None else split(params))
+    return merge(u, updates), state
+
+  return optax.GradientTransformation(init, update)

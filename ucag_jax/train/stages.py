@@ -1,0 +1,407 @@
+"""The three-stage recipe (paper §3.4, Appendix A.1) as runnable stages.
+
+=====  ==========================================  ==========================================
+stage  trains (``losses.STAGE_TRAINS``)             starts from
+=====  ==========================================  ==========================================
+1      backbone, motion head, aux head             fresh ``init_policy``
+2      action head (translator, ground-truth g)    stage 1's checkpoint
+3      all four jointly (translator on predicted)  stage 2's checkpoint
+=====  ==========================================  ==========================================
+
+Each stage writes to ``<run_root>/stage<N>/`` (default ``runs/train/stage<N>/``):
+checkpoints ``step_*.npz``, ``log.csv``, TensorBoard events and ``loss.png``.
+Stage N needs stage N−1's *finished* checkpoint; if it is missing or
+unfinished, stage N−1 is trained (or resumed) first, saying so, recursively.
+The default data mixture is generated first if it is missing
+(``ucag_jax.data.generate.ensure_default``). A stage whose own checkpoint is
+finished is not retrained (pass ``fresh=True`` / ``--fresh``); an unfinished one
+resumes exactly, if the settings match.
+
+The paper's rates (1e-5 backbone, 1e-4 action) are for fine-tuning a
+pre-trained VLM; our backbones train from scratch, so the defaults below are
+higher. Warmup is the paper's 1,000 steps scaled down to a tenth of short
+runs. Optimiser state starts fresh in every stage (only params carry over).
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import importlib
+import os
+import shutil
+import sys
+from typing import Any, Optional, Sequence
+
+import jax
+
+from ucag_jax.train import checkpoint as ckpt_lib
+from ucag_jax.train import loop
+from ucag_jax.train import optim
+
+STAGES = (1, 2, 3)
+DEFAULT_DATA_ROOT = "runs/data/default"  # = ucag_jax.data.generate.DEFAULT_ROOT
+
+
+@dataclasses.dataclass(frozen=True)
+class StageDefaults:
+  """Per (stage, policy preset) defaults."""
+
+  steps: int
+  lr_backbone: float
+  lr_action: float
+  batch_size: int
+
+
+#: ``{(stage, preset): StageDefaults}``. tiny: minutes on 2 CPU cores; base: one GPU.
+DEFAULTS = {
+    (1, "tiny"): StageDefaults(steps=500, lr_backbone=3e-4, lr_action=1e-3, batch_size=16),
+    (2, "tiny"): StageDefaults(steps=300, lr_backbone=3e-4, lr_action=1e-3, batch_size=32),
+    (3, "tiny"): StageDefaults(steps=300, lr_backbone=1e-4, lr_action=3e-4, batch_size=16),
+    (1, "base"): StageDefaults(steps=20_000, lr_backbone=2e-4, lr_action=5e-4, batch_size=128),
+    (2, "base"): StageDefaults(steps=5_000, lr_backbone=2e-4, lr_action=5e-4, batch_size=256),
+    (3, "base"): StageDefaults(steps=5_000, lr_backbone=5e-5, lr_action=1e-4, batch_size=128),
+}
+
+
+_DEFAULTED = ("steps", "lr_backbone", "lr_action", "batch_size")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+  """Everything one stage run depends on (saved with its checkpoints).
+
+  None fields take the stage/preset default (:data:`DEFAULTS`, warmup =
+  min(1000, steps // 10)).
+
+  Attributes:
+    stage: 1, 2 or 3.
+    config: policy preset (``"tiny"`` / ``"base"``).
+    steps, lr_backbone, lr_action, warmup_steps, batch_size: see :data:`DEFAULTS`.
+    weight_decay, end_lr, clip: optimiser (paper: end 5e-7, clip 1.0).
+    lambda_cmd, aux_weight: loss weights (``losses.stage_loss``).
+    seed: data order and init.
+    log_every, ckpt_every, keep: logging / checkpointing (``loop.FitConfig``).
+    run_root: stage directories go under it.
+    data_root: episode store (the default one is generated if missing).
+    policy: PolicyConfig overrides, ``((field, value), ...)``.
+    data: LoaderConfig overrides, ``((field, value), ...)``.
+  """
+
+  stage: int = 1
+  config: str = "tiny"
+  steps: Optional[int] = None
+  lr_backbone: Optional[float] = None
+  lr_action: Optional[float] = None
+  warmup_steps: Optional[int] = None
+  batch_size: Optional[int] = None
+  weight_decay: float = 1e-4
+  end_lr: float = 5e-7
+  clip: float = 1.0
+  lambda_cmd: float = 1.0
+  aux_weight: float = 0.1
+  seed: int = 0
+  log_every: int = 10
+  ckpt_every: int = 200
+  keep: int = 3
+  run_root: str = "runs/train"
+  data_root: str = DEFAULT_DATA_ROOT
+  policy: tuple = ()
+  data: tuple = ()
+
+  def resolved(self) -> "TrainConfig":
+    """A copy with every None field filled from :data:`DEFAULTS`."""
+    if self.stage not in STAGES:
+      raise ValueError(f"stage must be one of {STAGES}, got {self.stage!r}")
+    d = DEFAULTS.get((self.stage, self.config))
+    need = [f for f in _DEFAULTED if getattr(self, f) is None]
+    if need and d is None:
+      known = sorted({c for _, c in DEFAULTS})
+      raise ValueError(f"no stage defaults for policy config {self.config!r} (known: {known}); pass "
+                       f"{', '.join(f + '=' for f in need)} explicitly")
+    fill = {f: getattr(d, f) for f in need}
+    out = dataclasses.replace(self, **fill)
+    if out.warmup_steps is None:
+      out = dataclasses.replace(out, warmup_steps=min(1000, out.steps // 10))
+    return out
+
+  @property
+  def run_dir(self) -> str:
+    return os.path.join(self.run_root, f"stage{self.stage}")
+
+  def for_stage(self, stage: int) -> "TrainConfig":
+    """The same overrides for another stage (its own defaults where not overridden: call on
+    the unresolved config)."""
+    return dataclasses.replace(self, stage=stage)
+
+  def optim_config(self) -> optim.OptimConfig:
+    c = self.resolved()
+    return optim.OptimConfig(lr_backbone=c.lr_backbone, lr_action=c.lr_action, warmup_steps=c.warmup_steps,
+                             total_steps=c.steps, end_lr=c.end_lr, weight_decay=c.weight_decay, clip=c.clip)
+
+  def policy_config(self):
+    from ucag_jax.policy import config as pconfig  # noqa: PLC0415
+    return pconfig.get_config(self.config, **dict(self.policy))
+
+  def loader_config(self):
+    from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
+    p = self.policy_config()
+    c = self.resolved()
+    base = dict(batch_size=c.batch_size, n_views=p.n_views, image_size=p.image_size, horizon=p.horizon,
+                text_len=p.text_len)
+    over = dict(self.data)
+    clash = sorted(set(over) & set(base))
+    if clash:
+      raise ValueError(f"data.{clash[0]} is set by the policy config / batch_size; override "
+                       f"{'batch_size' if clash[0] == 'batch_size' else clash[0]}= instead")
+    return loader_lib.LoaderConfig(**base, **over)
+
+
+# ----------------------------------------------------------------------------- overrides
+
+_RESERVED = {"stage", "config", "policy", "data"}
+
+
+def _value(text: str) -> Any:
+  try:
+    return ast.literal_eval(text)
+  except (ValueError, SyntaxError):
+    low = text.lower()
+    return {"true": True, "false": False, "none": None}.get(low, text)
+
+
+def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
+  """Apply ``key=value`` overrides.
+
+  Keys: :class:`TrainConfig` fields (``steps=50``), ``policy.<field>`` or a
+  bare PolicyConfig field (``width=64``), ``data.<field>`` for LoaderConfig
+  (``data.colour_jitter=0``). Values are Python literals, else strings.
+  """
+  from ucag_jax.policy import config as pconfig  # noqa: PLC0415
+  train_fields = {f.name for f in dataclasses.fields(TrainConfig)} - _RESERVED
+  policy_fields = {f.name for f in dataclasses.fields(pconfig.PolicyConfig)} - {"name"}
+  top, pol, dat = {}, dict(base.policy), dict(base.data)
+  for item in items:
+    if "=" not in item:
+      raise ValueError(f"override {item!r} is not key=value (e.g. steps=100, width=64, data.colour_jitter=0)")
+    k, v = item.split("=", 1)
+    k, val = k.strip(), _value(v.strip())
+    if k.startswith("data."):
+      dat[k[5:]] = val
+    elif k.startswith("policy.") or (k in policy_fields and k not in train_fields):
+      pol[k.split(".", 1)[-1]] = val
+    elif k in train_fields:
+      top[k] = val
+    else:
+      raise ValueError(f"unknown override {k!r}; train keys: {sorted(train_fields)}; policy keys: "
+                       f"{sorted(policy_fields)}; loader keys as data.<field>")
+  return dataclasses.replace(base, **top, policy=tuple(sorted(pol.items())), data=tuple(sorted(dat.items())))
+
+
+# ----------------------------------------------------------------------------- stage state
+
+#: Fields that must match to resume an unfinished run (the rest may change).
+_RESUME_KEYS = ("stage", "config", "steps", "lr_backbone", "lr_action", "warmup_steps", "batch_size",
+                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "seed", "policy", "data",
+                "data_root")
+
+
+def _say(msg: str) -> None:
+  if jax.process_index() == 0:
+    print(f"[train] {msg}", file=sys.stderr, flush=True)
+
+
+def _saved(path: str) -> dict:
+  return ckpt_lib.read_meta(path).get("config", {}).get("train", {})
+
+
+def _settings_diff(path: str, cfg: TrainConfig) -> str:
+  """``"steps: 4 -> 6, ..."`` for the resume-relevant settings that differ from ``path``'s ('' if none)."""
+  saved, now = _saved(path), _norm(dataclasses.asdict(cfg))
+  return ", ".join(f"{k}: {saved.get(k)!r} -> {now.get(k)!r}" for k in _RESUME_KEYS if saved.get(k) != now.get(k))
+
+
+def _norm(cfg_json: Any) -> Any:
+  """JSON round trip (tuples → lists) so saved and current configs compare."""
+  import json  # noqa: PLC0415
+  return json.loads(json.dumps(cfg_json))
+
+
+def finished(cfg: TrainConfig) -> Optional[str]:
+  """The stage's newest checkpoint if it completed its own step count, else None."""
+  path = ckpt_lib.latest(cfg.run_dir)
+  if path is None:
+    return None
+  meta = ckpt_lib.read_meta(path)
+  want = meta.get("config", {}).get("train", {}).get("steps")
+  return path if want is not None and meta["step"] >= int(want) else None
+
+
+def _check_policy_matches(path: str, cfg: TrainConfig, stage: int) -> None:
+  saved = ckpt_lib.read_meta(path).get("config", {}).get("policy")
+  now = _norm(dataclasses.asdict(cfg.policy_config()))
+  if saved is not None and saved != now:
+    diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+    raise ckpt_lib.CheckpointError(
+        f"{path} was trained with another policy config (differs in {diff}: saved "
+        f"{ {k: saved.get(k) for k in diff} }, now { {k: now.get(k) for k in diff} }); retrain stage "
+        f"{stage} with `--fresh` or use another run_root=")
+
+
+# ----------------------------------------------------------------------------- data
+
+
+def ensure_data(cfg: TrainConfig) -> str:
+  """The store root; the default mixture is generated first if it is missing."""
+  root = cfg.data_root
+  if os.path.abspath(root) == os.path.abspath(DEFAULT_DATA_ROOT):
+    try:
+      gen = importlib.import_module("ucag_jax.data.generate")
+    except ImportError as e:
+      gen, err = None, e
+    ensure = getattr(gen, "ensure_default", None)
+    if ensure is not None:
+      ensure(root)
+    elif not os.path.isdir(root):
+      raise FileNotFoundError(f"no data under {root} and ucag_jax.data.generate.ensure_default is not "
+                              f"available ({err if gen is None else 'missing function'}); run `make data`")
+  elif not os.path.isdir(root):
+    raise FileNotFoundError(f"data_root {root} does not exist (only the default {DEFAULT_DATA_ROOT} is "
+                            "generated automatically; `python -m ucag_jax.data.generate --out ...`)")
+  return root
+
+
+# ----------------------------------------------------------------------------- running
+
+
+def _loss_fn(cfg: TrainConfig, pcfg):
+  from ucag_jax.train import losses  # noqa: PLC0415
+  c = cfg.resolved()
+
+  def loss_fn(params, batch, key):
+    return losses.stage_loss(params, batch, pcfg, c.stage, lambda_cmd=c.lambda_cmd,
+                             aux_weight=c.aux_weight, key=key)
+
+  return loss_fn
+
+
+def _initial_params(cfg: TrainConfig, pcfg):
+  """Fresh params (stage 1) or stage N−1's, training it first if needed; ``cfg`` unresolved."""
+  from ucag_jax.policy import model as model_lib  # noqa: PLC0415
+  params = model_lib.init_policy(jax.random.PRNGKey(cfg.seed), pcfg)
+  if cfg.stage == 1:
+    return params, None
+  prev = cfg.for_stage(cfg.stage - 1)  # the user's overrides, stage N−1's own defaults
+  path = finished(prev)
+  if path is None:
+    why = ("none under " + prev.run_dir) if ckpt_lib.latest(prev.run_dir) is None else (
+        f"the one under {prev.run_dir} is unfinished")
+    _say(f"stage {cfg.stage} starts from stage {prev.stage}'s checkpoint; {why}, so training stage "
+         f"{prev.stage} first")
+    path = run_stage(prev, as_dependency=True)
+  _check_policy_matches(path, cfg, prev.stage)
+  ck = ckpt_lib.restore(path, target_like={"params": params},
+                        hint=f"run `make train STAGE={prev.stage}` first")
+  _say(f"stage {cfg.stage} starts from {path} (step {ck.step})")
+  return ck.params, path
+
+
+def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, tensorboard: bool = True,
+              as_dependency: bool = False) -> str:
+  """Train one stage (its predecessors first if needed); return its final checkpoint path.
+
+  Args:
+    cfg: the stage's config (None fields from :data:`DEFAULTS`).
+    fresh: move an existing run of this stage to ``<run_dir>.prev`` and retrain.
+    progress, tensorboard: see ``loop.FitConfig``.
+    as_dependency: called for a later stage: a finished checkpoint is used even if
+      it was trained with other settings (same policy config); otherwise that is
+      an error asking for ``--fresh``.
+  """
+  c = cfg.resolved()
+  run_dir = c.run_dir
+  done = finished(c)
+  if fresh and os.path.isdir(run_dir) and jax.process_index() == 0:
+    old = run_dir.rstrip("/") + ".prev"
+    shutil.rmtree(old, ignore_errors=True)
+    os.replace(run_dir, old)
+    _say(f"--fresh: moved the old {run_dir} to {old}")
+    done = None
+  if done is not None:
+    _check_policy_matches(done, c, c.stage)
+    diff = _settings_diff(done, c)
+    if diff and not as_dependency:
+      raise ckpt_lib.CheckpointError(f"stage {c.stage} is already trained with other settings ({diff}): "
+                                     f"{done}; pass --fresh to retrain it with the new ones")
+    _say(f"stage {c.stage} is already trained: {done}" + (f" (with {diff})" if diff else "")
+         + ("" if as_dependency else " (pass --fresh to retrain)"))
+    return done
+  partial = ckpt_lib.latest(run_dir)
+  if partial is not None:
+    diff = _settings_diff(partial, c)
+    if diff:
+      raise ckpt_lib.CheckpointError(
+          f"{run_dir} holds an unfinished stage {c.stage} run with other settings ({diff}); resume with "
+          "the same settings, or pass --fresh to start over")
+
+  pcfg = c.policy_config()
+  if partial is not None:  # fit resumes it; fresh params are only the template
+    from ucag_jax.policy import model as model_lib  # noqa: PLC0415
+    params = model_lib.init_policy(jax.random.PRNGKey(c.seed), pcfg)
+    parent = ckpt_lib.read_meta(partial).get("config", {}).get("parent")
+  else:
+    params, parent = _initial_params(cfg, pcfg)
+  root = ensure_data(c)
+  from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
+  from ucag_jax.train import losses  # noqa: PLC0415
+  loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed)
+  groups = losses.STAGE_TRAINS[c.stage]
+  ocfg = c.optim_config()
+  fcfg = loop.FitConfig(name=f"stage{c.stage}", steps=c.steps, run_root=c.run_root, log_every=c.log_every,
+                        ckpt_every=c.ckpt_every, keep=c.keep, progress=progress, tensorboard=tensorboard)
+  n_dev = jax.device_count()
+  _say(f"stage {c.stage} ({c.config}): trains {', '.join(groups)} for {c.steps} steps, batch "
+       f"{c.batch_size} over {n_dev} device(s), lr backbone {c.lr_backbone:g} / action {c.lr_action:g}, "
+       f"warmup {c.warmup_steps}; {loader.n_episodes} episodes from {root}")
+  config = {"train": dataclasses.asdict(c), "policy": dataclasses.asdict(pcfg), "parent": parent}
+  res = loop.fit(_loss_fn(c, pcfg), params, ocfg.create(params, groups), loader, fcfg,
+                 key=jax.random.PRNGKey(c.seed + 1), trainable=optim.trainable_mask(params, groups),
+                 lr_schedules=ocfg.schedules(), config=config)
+  plot = plot_loss(run_dir)
+  last = res.history.get("loss", [float("nan")])
+  _say(f"stage {c.stage} done: checkpoint {res.checkpoint} (last loss {last[-1] if last else float('nan'):.4g}, "
+       f"{res.skipped_total} skipped updates); log {os.path.join(run_dir, 'log.csv')}"
+       + (f"; plot {plot}" if plot else "") + f"; `tensorboard --logdir {c.run_root}`")
+  return res.checkpoint
+
+
+def plot_loss(run_dir: str) -> Optional[str]:
+  """Save ``<run_dir>/loss.png`` (loss and per-domain losses over steps); None if matplotlib is missing."""
+  if jax.process_index() != 0:
+    return None
+  try:
+    import matplotlib  # noqa: PLC0415
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+  except ImportError:
+    _say("matplotlib is not installed: skipping the loss plot (the curve is in log.csv / TensorBoard)")
+    return None
+  log = loop.read_log(run_dir)
+  if "loss" not in log:
+    return None
+  skip = ("step", "count_", "lr_", "grad_norm", "skipped", "samples_per_s")
+  terms = [k for k in sorted(log) if not k.startswith(skip) and "/" not in k]
+  domains = [k for k in sorted(log) if not k.startswith(skip) and "_domain/" in k]
+  fig, axes = plt.subplots(1, 2 if domains else 1, figsize=(11 if domains else 6, 4), squeeze=False)
+  for ax, keys, title in zip(axes[0], (terms, domains), ("loss terms", "per domain")):
+    for k in keys:
+      ax.plot(log["step"], log[k], label=k, lw=2 if k == "loss" else 1)
+    ax.set_xlabel("step")
+    ax.set_yscale("log")
+    ax.set_title(f"{os.path.basename(os.path.normpath(run_dir))}: {title}")
+    ax.legend(fontsize=7)
+  path = os.path.join(run_dir, "loss.png")
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+  return path
