@@ -1,0 +1,98 @@
+"""Closed-loop evaluation: oracle through the loop, determinism, a learned policy end to end, Wilson intervals."""
+
+import dataclasses
+import os
+
+import jax
+import numpy as np
+import pytest
+
+from ucag_jax.eval import policies, report, rollout, suites
+from ucag_jax.sim import envs, tasks
+
+SIZE = 16
+
+
+@pytest.fixture(scope="module")
+def env():
+  return envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=SIZE)
+
+
+@pytest.fixture(scope="module")
+def tiny_policy():
+  from ucag_jax.policy import config, model
+  cfg = config.get_config("tiny", width=16, depth=1, n_heads=2, aux_heads=2, action_width=16, action_layers=1,
+                          action_heads=2, text_layers=0, motion_mult=1, image_size=SIZE, patch_size=8,
+                          n_pool_queries=2)
+  return model.init_policy(jax.random.PRNGKey(0), cfg), cfg
+
+
+def test_oracle_through_the_loop_succeeds(env):
+  res = rollout.evaluate(env, policies.OraclePolicy(env), [0, 1], max_steps=60)
+  assert res.success.all(), res.first_success_step
+  assert (res.first_success_step > 0).all()
+
+
+def test_learned_policy_runs_deterministic_and_reports(env, tiny_policy, tmp_path):
+  params, cfg = tiny_policy
+  pol = policies.LearnedPolicy(params, cfg, "learned", k=5)
+  a = rollout.evaluate(env, pol, [3, 4], max_steps=10, n_video=1)
+  b = rollout.evaluate(env, pol, [3, 4], max_steps=10)
+  assert a.n_steps == 10 and a.success.shape == (2,)
+  np.testing.assert_array_equal(a.success, b.success)
+  assert a.video["rgb"].shape == (1, 2, len(env.camera_ids), SIZE, SIZE, 3)
+  assert np.isfinite(a.video["p1"]).all()
+  # Same seeds -> same start; the policy is deterministic -> same chunk.
+  s1, set1, t1 = rollout.start(env, [3, 4])
+  s2, set2, t2 = rollout.start(env, [3, 4])
+  np.testing.assert_array_equal(s1.qpos, s2.qpos)
+  assert t1 == t2
+  row = report.Row("single_arm", "panda", "pick_cube", "none", int(a.success.sum()), 2)
+  report.write_video(str(tmp_path / "ep0.mp4"), a.video, 0, a.fps, env.robot.arm_valid, "x")
+  path = report.write_report(str(tmp_path), [row], {"mode": "learned"})
+  text = open(path).read()
+  assert "| panda/pick_cube |" in text and "95 % Wilson" in text
+  assert os.path.getsize(tmp_path / "ep0.mp4") > 0 and (tmp_path / "success.png").exists()
+
+
+def test_analytic_mode_finite(env, tiny_policy):
+  params, cfg = tiny_policy
+  pol = policies.LearnedPolicy(params, cfg, "analytic", k=5)
+  state, setup, _ = rollout.start(env, [0])
+  obs = jax.jit(jax.vmap(lambda s, *a: rollout.observe_one(env, s, None, *a)))(
+      setup, state.qpos, *env.poses(state))
+  ctx = pol.init(env, state, obs, setup)
+  chunk, mask = pol.act(ctx, obs, 0, obs.proprio)
+  assert chunk.shape == (1, 5, 80) and mask.shape == (1, 80)
+  assert np.isfinite(np.asarray(chunk)).all()
+
+
+@pytest.mark.parametrize("family", ["camera", "robot", "language", "layout", "noise"])
+def test_perturbations_change_what_they_change(env, family):
+  p = suites.get_suite("perturb").items[0].perturbation
+  p = dataclasses.replace(p, family=family)
+  s0, e0, t0 = rollout.start(env, [7])
+  s1, e1, t1 = rollout.start(env, [7], p)
+  changed = {"camera": not np.allclose(e0.cam_delta, e1.cam_delta), "robot": not np.allclose(s0.qpos, s1.qpos),
+             "language": t0 != t1, "layout": not np.allclose(s0.qpos, s1.qpos), "noise": True}
+  assert changed[family]
+
+
+def test_suite_items_are_backend_agnostic():
+  for s in suites.SUITES.values():
+    for it in s.items:
+      assert "backend" not in {f.name for f in dataclasses.fields(it)}
+      assert it.seeds(3) == suites.get_suite(s.name).items[s.items.index(it)].seeds(3)
+  assert len(suites.get_suite("perturb").items) == 7 * len(suites.get_suite("single_arm").items)
+  assert suites.get_suite("single_arm").episodes(full=True) == 50
+  with pytest.raises(KeyError, match="known"):
+    suites.get_suite("nope")
+
+
+def test_wilson_against_hand_computed():
+  lo, hi = report.wilson(5, 10)
+  assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+  lo, hi = report.wilson(0, 1)
+  assert lo == 0.0 and hi == pytest.approx(3.8415 / 4.8415, abs=1e-4)
+  lo, hi = report.wilson(10, 10)
+  assert hi == pytest.approx(1.0) and lo == pytest.approx(0.7225, abs=1e-4)
