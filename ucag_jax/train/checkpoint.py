@@ -43,12 +43,14 @@ import os
 import re
 import time
 import zipfile
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional
 
 import jax
 import jax.numpy as jnp
 import ml_dtypes
 import numpy as np
+
+from ucag_jax.train import sharding as shard_lib
 
 FORMAT = "ucag-jax-checkpoint"
 VERSION = 1
@@ -165,15 +167,13 @@ def require_latest(ckpt_dir: str, hint: str = "") -> str:
 
 
 def _host_array(x: Any) -> np.ndarray:
-  """A numpy copy of a leaf (a replicated global array is read from its local shard)."""
-  if isinstance(x, jax.Array):
-    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
-      x = jax.random.key_data(x)
-    if not x.is_fully_addressable:
-      if not x.is_fully_replicated:
-        raise CheckpointError("cannot save an array sharded across hosts; replicate it first")
-      x = x.addressable_data(0)
-  return np.asarray(x)
+  """A numpy copy of a leaf (typed PRNG keys as their raw data)."""
+  if isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+    x = jax.random.key_data(x)
+  try:
+    return shard_lib.to_host(x)
+  except ValueError as e:
+    raise CheckpointError(str(e)) from None
 
 
 def _json_default(o):

@@ -369,7 +369,7 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
     last_ckpt = ck.path
     print(f"[train] {cfg.name}: resuming from {ck.path} (step {ck.step})", file=sys.stderr)
   state = shard_lib.replicate(state, mesh)
-  start = int(jax.device_get(state.step))
+  start = int(shard_lib.to_host(state.step))
   stats = getattr(loader, "stats", None)
   if start >= cfg.steps:
     print(f"[train] {cfg.name}: already at step {start} >= {cfg.steps}; nothing to do", file=sys.stderr)
@@ -378,9 +378,8 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
   step_fn = make_train_step(loss_fn, optimizer, trainable=trainable, lr_schedules=lr_schedules, mesh=mesh)
 
   def save(st: TrainState) -> str:
-    host = jax.device_get(st)
-    return ckpt_lib.save(run_dir, host.params, step=int(host.step), opt_state=host.opt_state,
-                         key=host.key, config=config, data_stats=stats,
+    return ckpt_lib.save(run_dir, st.params, step=int(shard_lib.to_host(st.step)), opt_state=st.opt_state,
+                         key=st.key, config=config, data_stats=stats,
                          extra={"skipped_total": skipped_total, "name": cfg.name}, keep=cfg.keep)
 
   logger = _Logger(run_dir, start, cfg.tensorboard)
@@ -394,7 +393,7 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
   def consume(step: int, metrics_dev: Any, bsize: int):
     """Host side of one finished step: history, guard, logging, checkpointing."""
     nonlocal consecutive, skipped_total, t_window, n_window, last_ckpt
-    m = _scalar_metrics(jax.device_get(metrics_dev))
+    m = _scalar_metrics(shard_lib.to_host(metrics_dev))
     history["step"].append(step)
     for k, v in m.items():
       history.setdefault(k, []).append(v)

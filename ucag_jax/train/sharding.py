@@ -99,6 +99,18 @@ def replicate(tree: Any, mesh: Mesh) -> Any:
   return jax.tree_util.tree_map(put, tree)
 
 
+def to_host(tree: Any) -> Any:
+  """numpy copies of every leaf; a replicated global array (multi-host) is read from a local shard."""
+  def get(x):
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+      if not x.is_fully_replicated:
+        raise ValueError(f"cannot copy an array sharded across hosts to one host ({x.sharding}); "
+                         "replicate it first")
+      x = x.addressable_data(0)
+    return np.asarray(x)
+  return jax.tree_util.tree_map(get, tree)
+
+
 def shard_batch(batch: Any, mesh: Mesh) -> Any:
   """Split every leaf of ``batch`` along axis 0 over the mesh's ``"data"`` axis.
 

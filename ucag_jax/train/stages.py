@@ -34,6 +34,7 @@ import sys
 from typing import Any, Optional, Sequence
 
 import jax
+import numpy as np
 
 from ucag_jax.train import checkpoint as ckpt_lib
 from ucag_jax.train import loop
@@ -395,7 +396,8 @@ def plot_loss(run_dir: str) -> Optional[str]:
   fig, axes = plt.subplots(1, 2 if domains else 1, figsize=(11 if domains else 6, 4), squeeze=False)
   for ax, keys, title in zip(axes[0], (terms, domains), ("loss terms", "per domain")):
     for k in keys:
-      ax.plot(log["step"], log[k], label=k, lw=2 if k == "loss" else 1)
+      if np.isfinite(log[k]).any():  # a domain absent from the data has no curve
+        ax.plot(log["step"], log[k], label=k, lw=2 if k == "loss" else 1)
     ax.set_xlabel("step")
     ax.set_yscale("log")
     ax.set_title(f"{os.path.basename(os.path.normpath(run_dir))}: {title}")
