@@ -34,8 +34,8 @@ import numpy as np
 
 DEFAULT_ROOT = "runs/data/default"
 DEFAULT_EMBODIMENTS = ("panda", "aloha", "gr1", "human_hand")
-DEFAULT_EPISODES = 12  # per task and variant, at --scale 1
-DEFAULT_PER_SHARD = 12
+DEFAULT_EPISODES = 8  # per task and variant, at --scale 1 (about 10 min on a 2-core CPU)
+DEFAULT_PER_SHARD = 8
 MAX_ATTEMPT_FACTOR = 3  # give up on a shard after this many times its size in attempts
 
 
