@@ -170,7 +170,7 @@ class Phase:
 
 def script_from_phases(phases: Sequence[Phase], active: Sequence[bool] = (True, False),
                        yaw_target_rad: jax.Array | None = None,
-                       yaw_period_rad: Sequence[float] | None = None) -> scripted.Script:
+                       yaw_period_rad: Sequence[float] | None = None, track_p0: bool = False) -> scripted.Script:
   """A :class:`~ucag_jax.sim.scripted.Script` (P = ``len(phases)``) from its phases (one environment).
 
   Args:
@@ -180,6 +180,7 @@ def script_from_phases(phases: Sequence[Phase], active: Sequence[bool] = (True, 
       ``align``); default zeros.
     yaw_period_rad: ``(2,)`` static symmetry period of those yaws (see
       :class:`~ucag_jax.sim.scripted.Script`); default: square footprints.
+    track_p0: static, human hand only: the targets are for the wrist p0.
   """
   if not phases:
     raise ValueError("a plan needs at least one phase")
@@ -204,7 +205,7 @@ def script_from_phases(phases: Sequence[Phase], active: Sequence[bool] = (True, 
       align=jnp.asarray(np.array([p.align for p in phases], bool)),
       max_step_m=jnp.asarray([p.max_step_m for p in phases], dtype),
       hinge_rad=jnp.stack([jnp.asarray(p.hinge_rad, dtype) for p in phases]),
-      yaw_period_rad=None if yaw_period_rad is None else jnp.asarray(yaw_period_rad, dtype))
+      yaw_period_rad=None if yaw_period_rad is None else jnp.asarray(yaw_period_rad, dtype), track_p0=track_p0)
 
 
 def object_pose(scene, qpos: jax.Array, name: str) -> tuple[jax.Array, jax.Array]:

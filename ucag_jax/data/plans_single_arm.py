@@ -13,11 +13,13 @@ push = close the gripper, lower it beside the cube and sweep it sideways.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ucag_jax.data import experts
 from ucag_jax.data.experts import Phase
+from ucag_jax.sim import scripted
 from ucag_jax.sim import tasks
 
 _UP = jnp.array([0.0, 0.0, 1.0])
@@ -25,6 +27,11 @@ _UP = jnp.array([0.0, 0.0, 1.0])
 _CUBES = tasks._SA_CUBES
 _PLATES = tasks._SA_PLATES
 _SIDES_Y = (1.0, -1.0)  # "left" is +y, "right" is -y (tasks.SIDES order)
+
+
+def _cube_index(scene, choice):
+  """Scene object index of cube ``_CUBES[choice]`` (``choice`` may be traced)."""
+  return jnp.asarray([scene.static.object_index(c) for c in _CUBES])[choice]
 
 
 def _up(p, dz_m):
@@ -36,6 +43,7 @@ def _up(p, dz_m):
 _P_ABOVE_M = 0.12  # approach height above the grasp point
 _P_LIFT_M = 0.15
 _P_SLOW_M = 0.012  # step clip while carrying / lowering a held object (m per step)
+_P_PUSH_GAMMA = 0.25  # finger opening while pushing: a 3 cm notch, narrower than a cube
 
 
 def _panda_pick(pos, grasp_dz_m=0.0):
@@ -108,17 +116,206 @@ def panda_push_cube(scene, task, params, p1_world, R_world, qpos):
   pos, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
   side_y = jnp.asarray(_SIDES_Y)[params.choice[1]]
   half = st.obj_half[st.object_index(_CUBES[0]), 0]
-  lo = st.region_lo[jnp.asarray([st.region_index("target_left"), st.region_index("target_right")])]
-  hi = st.region_hi[jnp.asarray([st.region_index("target_left"), st.region_index("target_right")])]
+  regions = [st.region_index(f"target_{side}") for side in tasks.SIDES]
+  lo, hi = jnp.asarray(st.region_lo)[jnp.asarray(regions)], jnp.asarray(st.region_hi)[jnp.asarray(regions)]
   goal_y = 0.5 * (lo[params.choice[1], 1] + hi[params.choice[1], 1])
   z = st.table_top_z + 0.015
-  start = jnp.stack([pos[0], pos[1] - side_y * 0.07, z])
+  # Come down just behind the cube (its yawed footprint's half width along y, plus the fingers'
+  # half width and 6 mm): layouts keep only 1 cm between objects, so farther back there may
+  # be another object under the fingers.
+  ext_y = half * (jnp.abs(jnp.cos(yaw)) + jnp.abs(jnp.sin(yaw)))
+  start = jnp.stack([pos[0], pos[1] - side_y * (ext_y + 0.016), z])
   # p1 (between the closed fingertips) stops so that the cube's centre reaches goal_y.
   end = jnp.stack([pos[0], goal_y - side_y * (half + 0.012), z])
-  phases = [Phase(_up(start, 0.1), 0.0, 20, align=(True, False)),
-            Phase(start, 0.0, 15, align=(True, False), max_step_m=0.015),
-            Phase(end, 0.0, 40, max_step_m=0.01),
-            Phase(_up(end, 0.1), 0.0, 15)]
-  # Sweep with the closed fingers' flat side: closing axis along the push (y).
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(jnp.asarray(np.pi / 2)),
-                                    yaw_period_rad=(np.pi, np.pi))
+  g = _P_PUSH_GAMMA
+  phases = [Phase(_up(start, 0.1), g, 20, align=(True, False)),
+            Phase(start, g, 15, align=(True, False), max_step_m=0.015),
+            Phase(end, g, 40, align=(True, False), max_step_m=0.01),
+            Phase(_up(end, 0.1), g, 15)]
+  # Sweep with both fingers side by side across the push (closing axis along world x), a
+  # little open: the cube's near face (or corner) sits in the notch between them and is
+  # pushed without turning away.
+  return experts.script_from_phases(phases, yaw_target_rad=_yaws(jnp.asarray(0.0)), yaw_period_rad=(np.pi, np.pi))
+
+
+# ---- human hand ----------------------------------------------------------------------------------------------
+# The hand's plans move the wrist (p0, ``track_p0``): curling the fingers moves p1 (the
+# thumb-index midpoint) relative to the wrist. At zero wrist hinges the hand frame is the
+# world frame: fingers along +x, thumb towards +y, palm down; the z hinge turns it about the
+# vertical. Grasp: the palm 1.7 cm above the cube's top, the cube's centre at
+# (0.12, 0.045, -0.05) m in the hand frame (under the index / middle fingers, inside the
+# thumb); curling hooks the finger tips over the far side and pulls the cube back against
+# the thumb (found by a scan over offsets: it lifts for +-1 cm of error and any cube yaw,
+# and lets go cleanly when the hand opens).
+
+_H_GRASP_OFFSET = np.array([0.12, 0.045, -0.05])  # object centre in the hand frame at the grasp
+_H_ABOVE_M = 0.1
+_H_LIFT_M = 0.15
+_H_SLOW_M = 0.012
+_H_CLOSE_STEPS = 16  # the curl moves at scripted.MAX_CURL_STEP_RAD per step (1.4 rad at most)
+
+
+def _rot_z(yaw):
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _square_yaw(yaw):
+  """A square object's yaw folded into [-pi/4, pi/4) (the hand turns the least)."""
+  return (yaw + jnp.pi / 4) % (jnp.pi / 2) - jnp.pi / 4
+
+
+# Points of the hand that sweep low around a grasped cube, in the hand frame relative to the
+# cube's centre (xy, m): the open thumb's tip, and the ring and little finger tips halfway
+# through the curl. A neighbouring object under one of them spoils the grasp.
+_H_SWEEP_XY = np.array([[-0.02, 0.041], [0.007, -0.064], [0.0, -0.08]])
+_H_PAD_RADIUS_M = 0.012
+
+
+def _box_distance_xy(p_xy, centre_xy, yaw, half_xy):
+  """Distance (m) from a point to a yawed rectangle in the plane (0 inside). ``p_xy (2,)``."""
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  d = p_xy - centre_xy
+  local = jnp.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+  out = jnp.maximum(jnp.abs(local) - half_xy, 0.0)
+  return jnp.sqrt(jnp.sum(out * out) + 1e-12)  # eps: finite gradient inside
+
+
+def _cube_hand_yaw(scene, qpos, cube_index, cube_yaw):
+  """Hand yaw for grasping a square cube: of the three ways the hand can face it (the
+  cube's yaw folded into [-pi/4, pi/4), then +-90 deg), the one whose low sweeping points
+  (:data:`_H_SWEEP_XY`) stay farthest from the other objects; ties keep the least turn."""
+  st = scene.static
+  poses = st.object_poses(qpos)  # (O, 7)
+  pos = poses[cube_index]
+  yaws = jax.vmap(scripted._yaw_rad)(poses[:, 3:7])
+  half = jnp.asarray(st.obj_half)[:, :2]
+  others = jnp.arange(len(st.object_names)) != cube_index
+  base = _square_yaw(cube_yaw)
+  cands = base + jnp.array([0.0, np.pi / 2, -np.pi / 2])
+
+  def clearance(hand_yaw):
+    pts = pos[:2, None] + _rot_z(hand_yaw)[:2, :2] @ jnp.asarray(_H_SWEEP_XY).T  # (2, 3)
+    d = jax.vmap(lambda p: jax.vmap(lambda c, y, h: _box_distance_xy(p, c, y, h))(poses[:, :2], yaws, half))(pts.T)
+    return jnp.min(jnp.where(others[None], d, jnp.inf))
+
+  clear = jax.vmap(clearance)(cands)
+  score = jnp.minimum(clear, _H_PAD_RADIUS_M + 0.01) - jnp.array([0.0, 1e-3, 1e-3])  # enough room: least turn
+  return cands[jnp.argmax(score)]
+
+
+def _hand_wrist_at(obj_pos, hand_yaw, offset=_H_GRASP_OFFSET):
+  """Wrist position that puts ``obj_pos`` at ``offset`` in the hand frame turned by ``hand_yaw``."""
+  return obj_pos - _rot_z(hand_yaw) @ jnp.asarray(offset, obj_pos.dtype)
+
+
+def _hand_pick(obj_pos, hand_yaw):
+  hinge = jnp.stack([jnp.zeros(()), jnp.zeros(()), hand_yaw])
+  w = _hand_wrist_at(obj_pos, hand_yaw)
+  return [Phase(_up(w, _H_ABOVE_M), 1.0, 25, hinge_rad=hinge),
+          Phase(w, 1.0, 20, max_step_m=_H_SLOW_M, hinge_rad=hinge),
+          Phase(w, 0.0, _H_CLOSE_STEPS, hinge_rad=hinge)], w, hinge
+
+
+@experts.register("pick_cube", "human_hand")
+def hand_pick_cube(scene, task, params, p1_world, R_world, qpos):
+  pos, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  phases, w, hinge = _hand_pick(pos, _cube_hand_yaw(scene, qpos, _cube_index(scene, params.choice[0]), yaw))
+  phases.append(Phase(_up(w, _H_LIFT_M), 0.0, 30, max_step_m=_H_SLOW_M, hinge_rad=hinge))
+  return experts.script_from_phases(phases, track_p0=True)
+
+
+# Where a cube sits in the hand frame once held (the curl pulls it back under the palm;
+# measured over pick_cube rollouts: +-1 mm).
+_H_HELD_OFFSET = np.array([0.072, 0.051, -0.043])
+
+
+def _hand_place(obj_target, hand_yaw, hinge, carry_z_m):
+  """carry high, lower until the held object's centre is at ``obj_target``, open, retreat."""
+  w = _hand_wrist_at(obj_target, hand_yaw, _H_HELD_OFFSET)
+  return [Phase(w.at[2].set(carry_z_m), 0.0, 30, max_step_m=_H_SLOW_M, hinge_rad=hinge),
+          Phase(w, 0.0, 20, max_step_m=0.008, hinge_rad=hinge),
+          Phase(w, 1.0, _H_CLOSE_STEPS, hinge_rad=hinge),
+          Phase(_up(w, 0.1), 1.0, 20, hinge_rad=hinge)]
+
+
+@experts.register("place_cube_on_plate", "human_hand")
+def hand_place_cube_on_plate(scene, task, params, p1_world, R_world, qpos):
+  st = scene.static
+  pos, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  plate, _ = experts.chosen_object(scene, qpos, _PLATES, params.choice[1])
+  plate_top = plate[2] + st.obj_support_z[st.object_index(_PLATES[0])]
+  target = jnp.stack([plate[0], plate[1], _rest_z(scene, _CUBES[0], plate_top) + 0.008])
+  hand_yaw = _cube_hand_yaw(scene, qpos, _cube_index(scene, params.choice[0]), yaw)
+  phases, w, hinge = _hand_pick(pos, hand_yaw)
+  phases.append(Phase(_up(w, 0.1), 0.0, 15, max_step_m=_H_SLOW_M, hinge_rad=hinge))
+  # The carry height is for the wrist: the held cube hangs 6.6 cm below it.
+  phases += _hand_place(target, hand_yaw, hinge, st.table_top_z + 0.2)
+  return experts.script_from_phases(phases, track_p0=True)
+
+
+@experts.register("stack_cubes", "human_hand")
+def hand_stack_cubes(scene, task, params, p1_world, R_world, qpos):
+  st = scene.static
+  top, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  bottom, _ = experts.chosen_object(scene, qpos, _CUBES, params.choice[1])
+  bottom_top = bottom[2] + st.obj_half[st.object_index(_CUBES[0]), 2]
+  target = jnp.stack([bottom[0], bottom[1], _rest_z(scene, _CUBES[0], bottom_top) + 0.008])
+  hand_yaw = _cube_hand_yaw(scene, qpos, _cube_index(scene, params.choice[0]), yaw)
+  phases, w, hinge = _hand_pick(top, hand_yaw)
+  phases.append(Phase(_up(w, 0.1), 0.0, 15, max_step_m=_H_SLOW_M, hinge_rad=hinge))
+  phases += _hand_place(target, hand_yaw, hinge, st.table_top_z + 0.22)
+  return experts.script_from_phases(phases, track_p0=True)
+
+
+# The loaf is taken across its length: its long axis along the hand's y (thumb to pinky),
+# the loaf's centre at this point of the hand frame (scan as for the cube).
+_H_BREAD_OFFSET = np.array([0.12, 0.04, -0.035])
+
+
+@experts.register("pick_bread", "human_hand")
+def hand_pick_bread(scene, task, params, p1_world, R_world, qpos):
+  pos, yaw = experts.object_pose(scene, qpos, "bread")
+  hand_yaw = (yaw + np.pi / 2 + np.pi / 2) % np.pi - np.pi / 2  # yaw + pi/2, folded into [-pi/2, pi/2)
+  hinge = jnp.stack([jnp.zeros(()), jnp.zeros(()), hand_yaw])
+  w = _hand_wrist_at(pos, hand_yaw, _H_BREAD_OFFSET)
+  phases = [Phase(_up(w, _H_ABOVE_M), 1.0, 30, hinge_rad=hinge),
+            Phase(w, 1.0, 20, max_step_m=_H_SLOW_M, hinge_rad=hinge),
+            Phase(w, 0.0, _H_CLOSE_STEPS, hinge_rad=hinge),
+            Phase(_up(w, _H_LIFT_M), 0.0, 30, max_step_m=_H_SLOW_M, hinge_rad=hinge)]
+  return experts.script_from_phases(phases, track_p0=True)
+
+
+# Pushing: a loose fist (fingers curled, out of the way) rolled onto its side, the back of
+# the hand leading: a flat paddle (the palm box: 9.2 cm along the fingers, 8.2 cm high,
+# 2.6 cm thick) just above the table. Right (-y): rolled +90 deg about x, fingers along +x,
+# thumb up. Left (+y): the same posture mirrored by turning the hand 180 deg about the
+# vertical first (a right hand cannot lead with its back to the left, thumb up, fingers
+# forward): fingers towards the operator. The cube meets the paddle's middle.
+_H_PUSH_HINGE = {"right": (np.pi / 2, 0.0, 0.0), "left": (-np.pi / 2, 0.0, np.pi)}
+_H_PADDLE_HALF_M = 0.013  # half thickness of the palm box
+_H_PUSH_X_M = 0.05  # cube centre along the paddle, from the wrist (along the fingers)
+_H_PUSH_Z_M = 0.06  # wrist above the table top (the paddle's lower edge 1.5 cm above it)
+
+
+@experts.register("push_cube", "human_hand")
+def hand_push_cube(scene, task, params, p1_world, R_world, qpos):
+  st = scene.static
+  pos, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  left = params.choice[1] == tasks.SIDES.index("left")
+  side_y = jnp.where(left, 1.0, -1.0)
+  half = st.obj_half[st.object_index(_CUBES[0]), 0]
+  regions = [st.region_index(f"target_{side}") for side in tasks.SIDES]
+  lo, hi = jnp.asarray(st.region_lo)[jnp.asarray(regions)], jnp.asarray(st.region_hi)[jnp.asarray(regions)]
+  goal_y = 0.5 * (lo[params.choice[1], 1] + hi[params.choice[1], 1])
+  ext_y = half * (jnp.abs(jnp.cos(yaw)) + jnp.abs(jnp.sin(yaw)))
+  x = pos[0] - jnp.where(left, -1.0, 1.0) * _H_PUSH_X_M  # the fingers point -x for a left push
+  z = st.table_top_z + _H_PUSH_Z_M
+  start = jnp.stack([x, pos[1] - side_y * (ext_y + _H_PADDLE_HALF_M + 0.008), z])
+  end = jnp.stack([x, goal_y - side_y * (half + _H_PADDLE_HALF_M), z])
+  hinge = jnp.where(left, jnp.asarray(_H_PUSH_HINGE["left"]), jnp.asarray(_H_PUSH_HINGE["right"]))
+  phases = [Phase(_up(start, 0.12), 0.0, 35, hinge_rad=hinge),  # 180 deg of turn at 0.1 rad per step
+            Phase(start, 0.0, 20, max_step_m=0.015, hinge_rad=hinge),
+            Phase(end, 0.0, 40, max_step_m=0.01, hinge_rad=hinge),
+            Phase(_up(end, 0.1), 0.0, 15, hinge_rad=hinge)]
+  return experts.script_from_phases(phases, track_p0=True)

@@ -59,6 +59,7 @@ MAX_YAW_STEP_RAD = 0.15  # per control step
 MAX_TILT_STEP_RAD = 0.1  # per control step, approach axis turning towards Script.approach_world
 MAX_HINGE_STEP_RAD = 0.1  # per control step, human-hand wrist hinges following Script.hinge_rad
 MAX_CURL_STEP_RAD = 0.1  # per control step, human-hand finger flexion (scripts with hinge_rad)
+MAX_SLIDE_LEAD_M = 0.03  # human-hand wrist slide targets never lead the slides by more
 
 
 # ---- plans (static, per embodiment) ------------------------------------------------------------
@@ -421,8 +422,10 @@ def targets_80(env, ctrl: jax.Array) -> jax.Array:
 
 _HAND_SLIDES = ("hand_tx", "hand_ty", "hand_tz")
 _HAND_HINGES = ("hand_rx", "hand_ry", "hand_rz")
-# Flexion joints and their value at γ = 0 (a loose fist); abduction joints stay at 0.
-_HAND_CURL = {"thumb_cmc_flex": 0.5, "thumb_mcp": 0.6, "thumb_ip": 0.6,
+# Flexion joints and their value at γ = 0 (a loose fist); abduction joints stay at 0. The
+# thumb flexes only a little: further, it tucks under a grasped cube, which then rides on it
+# and is flung off as the hand opens.
+_HAND_CURL = {"thumb_cmc_flex": 0.2, "thumb_mcp": 0.24, "thumb_ip": 0.24,
               **{f"{f}_{j}": v for f in ("index", "middle", "ring", "pinky")
                  for j, v in (("mcp_flex", 1.2), ("pip", 1.4), ("dip", 1.0))}}
 
@@ -440,6 +443,7 @@ class HandActuators:
     hinge_act: ``(3,)`` int32 wrist hinge actuators (held at the plan's angles).
     finger_act: ``(F,)`` int32 finger flexion actuators.
     finger_curl_rad: ``(F,)`` their targets at γ = 0.
+    slide_qpos_adr: ``(3,)`` int32 ``qpos`` addresses of the wrist slides.
   """
 
   anchor_chain: kinematics.Chain
@@ -448,6 +452,7 @@ class HandActuators:
   hinge_act: jax.Array
   finger_act: jax.Array
   finger_curl_rad: jax.Array
+  slide_qpos_adr: jax.Array
 
 
 def hand_actuators(scene) -> HandActuators:
@@ -471,7 +476,8 @@ def hand_actuators(scene) -> HandActuators:
       anchor_chain=chain, slide_act=np.array([act(j) for j in _HAND_SLIDES], np.int32), slide_axes_world=axes,
       hinge_act=np.array([act(j) for j in _HAND_HINGES], np.int32),
       finger_act=np.array([act(j) for j in _HAND_CURL], np.int32),
-      finger_curl_rad=np.array(list(_HAND_CURL.values())))
+      finger_curl_rad=np.array(list(_HAND_CURL.values())),
+      slide_qpos_adr=np.array([scene.robot_joint_qpos_adr(j) for j in _HAND_SLIDES], np.int32))
 
 
 def hand_anchors(acts: HandActuators, qpos: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -487,7 +493,8 @@ def hand_anchors(acts: HandActuators, qpos: jax.Array) -> tuple[jax.Array, jax.A
 
 
 def hand_ctrl(acts: HandActuators, script: Script, t: jax.Array, ctrl: jax.Array, p1_world: jax.Array,
-              max_step_m: float = DEFAULT_MAX_STEP_M, hinge_rad: Sequence[float] = (0.0, 0.0, 0.0)) -> jax.Array:
+              max_step_m: float = DEFAULT_MAX_STEP_M, hinge_rad: Sequence[float] = (0.0, 0.0, 0.0),
+              qpos: jax.Array | None = None) -> jax.Array:
   """The human hand's new actuator targets ``(nu,)`` for step ``t`` (one environment).
 
   Args:
@@ -496,6 +503,9 @@ def hand_ctrl(acts: HandActuators, script: Script, t: jax.Array, ctrl: jax.Array
       wrist p0 for a script with ``track_p0``.
     hinge_rad: ``(3,)`` wrist hinge targets (the plan's ``hand_hinge_rad``), used
       when the script has no ``hinge_rad`` of its own.
+    qpos: ``(nq,)`` model positions now; if given, the slide targets stay within
+      :data:`MAX_SLIDE_LEAD_M` of the slides (a blocked hand does not wind its
+      targets up and then jump when it comes free).
   """
   target, gamma = targets_at(script, t)
   phase = phase_at(script, t)
@@ -503,6 +513,9 @@ def hand_ctrl(acts: HandActuators, script: Script, t: jax.Array, ctrl: jax.Array
   d_slide = jnp.linalg.solve(jnp.asarray(acts.slide_axes_world, dp_world.dtype), dp_world)
   ctrl = jnp.asarray(ctrl)
   ctrl = ctrl.at[acts.slide_act].add(d_slide.astype(ctrl.dtype) * script.active[0])
+  if qpos is not None:
+    q = jnp.asarray(qpos)[acts.slide_qpos_adr].astype(ctrl.dtype)
+    ctrl = ctrl.at[acts.slide_act].set(jnp.clip(ctrl[acts.slide_act], q - MAX_SLIDE_LEAD_M, q + MAX_SLIDE_LEAD_M))
   if script.hinge_rad is None:
     ctrl = ctrl.at[acts.hinge_act].set(jnp.asarray(hinge_rad, ctrl.dtype))
   else:  # rate-limited towards the phase's targets (a jump would swing p1 about the wrist)
@@ -549,8 +562,9 @@ class Controller:
       acts = hand_actuators(self.scene)
       self._hand_anchors = jax.jit(jax.vmap(lambda q: hand_anchors(acts, q)))
       hinge = self.plans[0].hand_hinge_rad
-      self._hand = jax.jit(jax.vmap(lambda s, t, c, p1: hand_ctrl(acts, s, t, c, p1, self.max_step_m, hinge),
-                                    in_axes=(0, None, 0, 0)))
+      self._hand = jax.jit(jax.vmap(
+          lambda s, t, c, p1, q: hand_ctrl(acts, s, t, c, p1, self.max_step_m, hinge, qpos=q),
+          in_axes=(0, None, 0, 0, 0)))
     else:
       robot = env.robot
       frozen = frozen_slots(self.scene.embodiment)
@@ -583,7 +597,7 @@ class Controller:
     if self.is_hand:
       p0, p1 = self.anchors(state, obs)
       tracked = (p0 if scripts.track_p0 else p1)[:, 0]
-      ctrl = self._hand(scripts, t, jnp.asarray(state.ctrl), tracked)
+      ctrl = self._hand(scripts, t, jnp.asarray(state.ctrl), tracked, jnp.asarray(state.qpos))
       ctrl = np.asarray(ctrl, np.float64) if env.backend == "c" else ctrl
       state = state.replace(ctrl=ctrl)
       zeros = np.zeros((B, layout.COMMAND_DIM))
