@@ -1,0 +1,215 @@
+"""Policy modules: shapes, masked attention, patching, config errors, stages, prior, bf16, predict, FLOPs."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ucag_jax
+from ucag_jax import layout
+from ucag_jax.data import schema
+from ucag_jax.policy import backbone as backbone_lib
+from ucag_jax.policy import config as config_lib
+from ucag_jax.policy import model
+from ucag_jax.policy import nn
+
+import _policy_util as U
+
+
+# ---- building blocks -----------------------------------------------------------------------
+def test_nn_block_shapes():
+  k = jax.random.split(jax.random.key(0), 8)
+  x = jax.ShapeDtypeStruct((2, 5, 16), jnp.float32)
+  shape = lambda f, *a: jax.eval_shape(f, *a).shape  # noqa: E731
+  assert shape(lambda x: nn.dense_apply(nn.init_dense(k[1], 16, 7), x), x) == (2, 5, 7)
+  assert shape(lambda x: nn.layernorm_apply(nn.init_layernorm(16), x), x) == (2, 5, 16)
+  assert shape(lambda x: nn.mlp_apply(nn.init_mlp(k[2], 16, 32, 3), x), x) == (2, 5, 3)
+  assert shape(lambda x: nn.residual_block_apply(nn.init_residual_block(k[3], 16, 32), x), x) == (2, 5, 16)
+  kv = jax.ShapeDtypeStruct((2, 9, 12), jnp.float32)
+  att = lambda x, kv: nn.attention_apply(nn.init_attention(k[5], 16, 12), x, kv, None, n_heads=4)  # noqa: E731
+  assert shape(att, x, kv) == (2, 5, 16)
+  enc = jax.eval_shape(lambda: nn.init_encoder(k[6], 3, 16, 64))
+  assert jax.tree.leaves(enc["layers"])[0].shape[0] == 3
+  assert shape(lambda e, x: nn.encoder_apply(e, x, jnp.ones((2, 5), bool), n_heads=4), enc, x) == (2, 5, 16)
+  img = jax.ShapeDtypeStruct((2, 3, 32, 32, 3), jnp.float32)
+  assert shape(lambda i: nn.patch_embed_apply(nn.init_patch_embed(k[0], 8, 16), i, 8), img) == (2, 3, 16, 16)
+  ids = jax.ShapeDtypeStruct((1, 3), jnp.uint8)
+  assert shape(lambda i: nn.embedding_apply(nn.init_byte_embed(k[1], 16), i), ids) == (1, 3, 16)
+  assert jax.eval_shape(lambda: nn.init_byte_embed(k[1], 16))["table"].shape == (256, 16)
+  assert nn.position_apply(nn.init_position(k[2], 10, 16, "learned"), 10, 16).shape == (10, 16)
+  assert nn.position_apply(nn.init_position(k[2], 16, 16, "sincos"), 16, 16, grid2d=True).shape == (16, 16)
+
+
+@U.fast_jit
+def _norms(x):
+  return (nn.layernorm_apply(nn.init_layernorm(16), x), nn.rmsnorm_apply(nn.init_rmsnorm(16), x),
+          nn.layernorm_apply(nn.init_layernorm(16), x.astype(jnp.bfloat16)))
+
+
+def test_norms_by_numpy():
+  x = np.random.default_rng(0).normal(size=(4, 16)).astype(np.float32) * 3 + 1
+  ln, rms, ln16 = _norms(x)
+  want = (x - x.mean(-1, keepdims=True)) / np.sqrt(x.var(-1, keepdims=True) + 1e-6)
+  np.testing.assert_allclose(ln, want, atol=1e-5)
+  np.testing.assert_allclose(rms, x / np.sqrt(np.mean(x ** 2, -1, keepdims=True) + 1e-6), atol=1e-5)
+  assert ln16.dtype == jnp.bfloat16
+  np.testing.assert_allclose(np.asarray(ln16, np.float32), want, atol=0.05)
+
+
+def test_patchify_matches_numpy_loop():
+  img = np.arange(2 * 8 * 8 * 3, dtype=np.float32).reshape(2, 8, 8, 3)
+  out = np.asarray(nn.patchify(jnp.asarray(img), 4))
+  assert out.shape == (2, 4, 48)
+  for b in range(2):
+    for i in range(2):
+      for j in range(2):
+        np.testing.assert_array_equal(out[b, i * 2 + j], img[b, 4 * i:4 * i + 4, 4 * j:4 * j + 4].reshape(-1))
+
+
+@U.fast_jit
+def _attention_case(key):
+  k = jax.random.split(key, 3)
+  p = nn.init_attention(k[0], 8)
+  x = jax.random.normal(k[1], (3, 4, 8))
+  kv = jax.random.normal(k[2], (3, 6, 8))
+  mask = jnp.array([[True] * 6, [True, True, False, False, False, False], [False] * 6])
+
+  def f(p, kv):
+    return nn.attention_apply(p, x, kv, mask, n_heads=2)
+
+  kv2 = kv.at[1, 2:].set(1e3).at[2].set(-1e3)
+  grads = jax.grad(lambda p, kv: jnp.sum(f(p, kv) ** 2), argnums=(0, 1))(p, kv)
+  return p, f(p, kv), f(p, kv2), grads
+
+
+def test_attention_masks_keys_and_fully_masked_rows_are_finite():
+  p, out, out2, g = _attention_case(jax.random.key(1))
+  assert np.isfinite(np.asarray(out)).all()
+  # A row without valid keys gets exactly zero attention (only the output bias).
+  np.testing.assert_allclose(out[2], jnp.broadcast_to(p["o"]["b"], (4, 8)), atol=0)
+  # Masked keys do not matter.
+  np.testing.assert_allclose(out2[1:], out[1:], atol=1e-6)
+  assert all(np.isfinite(np.asarray(l)).all() for l in jax.tree.leaves(g))
+  np.testing.assert_array_equal(g[1][2], 0.0)
+
+
+# ---- config ------------------------------------------------------------------------------
+def test_config_presets_and_errors():
+  tiny, base = config_lib.get_config("tiny"), config_lib.get_config("base")
+  assert (tiny.width, tiny.n_views, tiny.image_size, tiny.compute_dtype) == (128, 2, 64, "float32")
+  assert (base.width, base.depth, base.n_heads, base.compute_dtype) == (384, 6, 6, "bfloat16")
+  assert config_lib.get_config("tiny", prior="analytic").prior == "analytic"
+  with pytest.raises(ValueError, match="unknown policy config"):
+    config_lib.get_config("huge")
+  with pytest.raises(ValueError, match="unknown PolicyConfig field"):
+    config_lib.get_config("tiny", widht=64)
+  with pytest.raises(ValueError, match="prior"):
+    config_lib.get_config("tiny", prior="ik")
+  with pytest.raises(ValueError, match="divisible"):
+    config_lib.get_config("tiny", image_size=60)
+  hash(tiny)  # static argument for jit
+
+
+# ---- module and stage shapes (traced only) ------------------------------------------------------
+@pytest.mark.parametrize("overrides", [{}, {"prior": "analytic", "vlm_features": False},
+                                       {"use_proprio": False, "text_layers": 0, "pos_emb": "sincos"}])
+def test_stage_output_shapes(overrides):
+  cfg = U.tiny_cfg(**overrides)
+  batch = U.random_batch()
+  p = jax.eval_shape(lambda k: model.init_policy(k, cfg), jax.random.key(0))
+  assert set(p) == set(model.GROUPS)
+  feats = jax.eval_shape(lambda p, b: backbone_lib.vit_apply(p["backbone"], cfg, backbone_lib.observation(b)),
+                         p, batch)
+  N = cfg.seq_len
+  assert feats.hidden.shape == (U.B, N, cfg.width) and feats.hidden_mask.shape == (U.B, N)
+  assert feats.query_feats.shape == (U.B, 30, cfg.width) and feats.token_view.shape == (N,)
+  shapes = {"g_pred": (U.B, 30, 30), "cmd_pred": (U.B, 30, 80), "anchor_px_pred": (U.B, U.K, 2, 2, 2)}
+  runs = {1: ("g_pred", "anchor_px_pred"), 2: ("cmd_pred",), 3: ("g_pred", "cmd_pred", "anchor_px_pred")}
+  for stage, present in runs.items():
+    out = jax.eval_shape(lambda p, b: model.policy_apply(p, b, cfg, stage=stage), p, batch)
+    for name, shape in shapes.items():
+      if name in present:
+        assert out[name].shape == shape and out[name].dtype == jnp.float32, (stage, name)
+      else:
+        assert out[name] is None, (stage, name)
+  with pytest.raises(ValueError, match="stage"):
+    model.policy_apply(p, batch, cfg, stage=4)
+
+
+def test_backbone_rejects_mismatched_views():
+  cfg = U.tiny_cfg(image_size=16)
+  p = jax.eval_shape(lambda k: model.init_policy(k, cfg), jax.random.key(0))
+  with pytest.raises(ValueError, match="config expects"):
+    jax.eval_shape(lambda p, b: model.policy_apply(p, b, cfg, stage=1), p, U.random_batch())
+
+
+# ---- numerics ----------------------------------------------------------------------------
+def test_predict_equals_stage3():
+  """The closed-loop path equals policy_apply(stage=3) when fed the same masks and state."""
+  cfg = U.tiny_cfg()
+  params, batch = U.params(), U.random_batch()
+  out = U.jit_apply(3)(params, U.as_jax(batch))
+  for v in out.values():
+    assert np.isfinite(np.asarray(v)).all()
+  g, cmd = U.fast_jit(functools.partial(model.predict, cfg=cfg))(params, rgb=batch.rgb, view_mask=batch.view_mask, text=batch.text,
+                         text_mask=batch.text_mask, proprio=batch.proprio, proprio_mask=batch.proprio_mask,
+                         T_base_cam=batch.T_base_cam, J=batch.J, slot_mask=batch.slot_mask, state=batch.state,
+                         motion_mask=batch.g_mask)
+  np.testing.assert_allclose(g, out["g_pred"], atol=2e-5)
+  # predict has no geo_valid: compare the samples with geometry.
+  np.testing.assert_allclose(cmd[:2], out["cmd_pred"][:2], atol=2e-5)
+  # Inactive slots are exactly zero.
+  assert not np.asarray(cmd)[~np.broadcast_to(batch.slot_mask[:, None], cmd.shape)].any()
+  m = np.asarray(model.default_motion_mask(batch.slot_mask, 30))
+  np.testing.assert_array_equal(m[0, 0], layout.family_motion_mask("single_arm"))
+  np.testing.assert_array_equal(m[1, 0], layout.family_motion_mask("bimanual"))
+
+
+def test_analytic_prior_path_is_translate_plus_residual():
+  cfg = U.tiny_cfg(prior="analytic")
+  params, batch = U.params(prior="analytic"), U.random_batch()
+  # With the output layer zeroed the chunk is the analytic translation itself.
+  p0 = jax.tree.map(lambda x: x, params)
+  p0["action_head"]["out"] = jax.tree.map(jnp.zeros_like, params["action_head"]["out"])
+  f = U.jit_apply(2, prior="analytic")
+  cmd0 = np.asarray(f(p0, U.as_jax(batch))["cmd_pred"])
+  def ref(g, m, s, sm, T, J):
+    return ucag_jax.translate(jnp.where(m, g, 0.0), s, T, J, state_mask=sm, motion_mask=m)[0]
+
+  u = U.fast_jit(jax.vmap(ref))(batch.g, batch.g_mask, batch.state, batch.slot_mask, batch.T_base_cam, batch.J)
+  # float32 damped least squares (λ = 5 mm on a rank-7 task) is sensitive to op order.
+  np.testing.assert_allclose(cmd0[:2], u[:2], atol=2e-3)
+  cmd = np.asarray(f(params, U.as_jax(batch))["cmd_pred"])
+  assert np.isfinite(cmd).all() and np.abs(cmd - cmd0).max() > 2e-2
+
+
+def test_bfloat16_compute_is_finite_and_close():
+  cfg = U.tiny_cfg(compute_dtype="bfloat16")
+  params, batch = U.params(), U.random_batch()
+  out16 = U.jit_apply(3, compute_dtype="bfloat16")(params, U.as_jax(batch))
+  out32 = U.jit_apply(3)(params, U.as_jax(batch))
+  for k in ("g_pred", "cmd_pred", "anchor_px_pred"):
+    assert out16[k].dtype == jnp.float32
+    assert np.isfinite(np.asarray(out16[k])).all()
+    scale = float(jnp.abs(out32[k]).max())
+    assert float(jnp.abs(out16[k] - out32[k]).max()) < 0.1 * scale + 0.05, k
+
+
+def test_flops_per_sample_matches_xla_cost_analysis():
+  """The analytic count vs XLA's count of the lowered program (matmuls + the elementwise rest).
+
+  One layer per encoder, because XLA counts a scan body once.
+  """
+  cfg = config_lib.get_config("tiny", depth=1, text_layers=1, action_layers=1)
+  batch = jax.tree.map(jnp.asarray, schema.empty_batch(1, cfg.n_views, cfg.image_size))
+  p = jax.eval_shape(lambda k: model.init_policy(k, cfg), jax.random.key(0))
+  ours = model.flops_per_sample(cfg)
+  for stage in (1, 2, 3):
+    ca = jax.jit(lambda p, b: model.policy_apply(p, b, cfg, stage=stage)).lower(p, batch).cost_analysis()
+    ca = ca[0] if isinstance(ca, (list, tuple)) else ca
+    assert 1.0 <= ca["flops"] / ours[f"forward_stage{stage}"] < 1.08, stage
+  base = model.flops_per_sample(config_lib.get_config("base"))
+  assert base["forward_stage3"] > base["forward_stage1"] > base["forward_stage2"] > 0
+  assert base["train_stage3"] == 3 * base["forward_stage3"]

@@ -1,0 +1,156 @@
+"""Policy configuration: one frozen dataclass and the named sizes.
+
+``get_config("tiny")`` is the CPU default (trains in minutes on two cores);
+``get_config("base")`` is the GPU size. Overrides are checked by name:
+``get_config("tiny", width=64, prior="analytic")``.
+
+A config is static (hashable): pass it to ``jit`` as a static argument or
+close over it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+
+from ucag_jax import layout
+from ucag_jax.data import schema
+
+PRIORS = ("none", "analytic")
+COMPUTE_DTYPES = ("float32", "bfloat16")
+POS_EMBS = ("learned", "sincos")
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyConfig:
+  """Sizes and options of the UCAG-P policy (backbone, motion head, aux head, translator).
+
+  Attributes:
+    name: the preset this came from.
+    backbone: key of the backbone implementation (``policy.backbone.BACKBONES``).
+    width: backbone width d.
+    depth: main encoder layers.
+    n_heads: backbone attention heads (divides ``width``).
+    mlp_ratio: encoder MLP hidden width / width.
+    text_layers: layers of the byte-level text encoder before its tokens join
+      the main sequence (0: bytes join directly).
+    patch_size: p; ``image_size`` must be divisible by it.
+    image_size: S of the ``(B, K, S, S, 3)`` view slots.
+    n_views: K view slots.
+    text_len: L instruction bytes (``schema.TEXT_BYTES``).
+    horizon: H action queries / chunk length (``layout.HORIZON``).
+    use_proprio: add one proprio token (80 values + 80 mask bits) to the sequence.
+    pos_emb: "learned" or "sincos" position embeddings (patches and bytes).
+    dropout: residual dropout in the encoders when ``train`` with a key.
+    motion_mult: motion head hidden width / width (paper: 2560 → 5120, so 2).
+    action_width: translator width d_a.
+    action_layers: translator encoder layers (paper: 2).
+    action_heads: translator heads (paper: 8; divides ``action_width``).
+    n_pool_queries: learnable queries pooling the backbone's last hidden states (paper: 8).
+    prior: "none" (the translator predicts commands as state + Δ) or
+      "analytic" (``ucag_jax.translate`` is an extra input and the output is
+      a residual on it).
+    vlm_features: feed the pooled backbone features to the translator in stage 3.
+    stage3_stop_grad: stop the gradient of L_cmd into the motion head's g in
+      stage 3. Default False: the paper optimises both jointly, with the
+      translator consuming the prediction (§3.4 Stage 3).
+    aux_heads: attention heads of the auxiliary pixel head (divides ``width``).
+    compute_dtype: "float32" or "bfloat16" (activations and weights at use;
+      params stay float32).
+  """
+
+  name: str = "tiny"
+  backbone: str = "vit"
+  width: int = 128
+  depth: int = 3
+  n_heads: int = 4
+  mlp_ratio: int = 4
+  text_layers: int = 1
+  patch_size: int = 8
+  image_size: int = 64
+  n_views: int = 2
+  text_len: int = schema.TEXT_BYTES
+  horizon: int = layout.HORIZON
+  use_proprio: bool = True
+  pos_emb: str = "learned"
+  dropout: float = 0.0
+  motion_mult: int = 2
+  action_width: int = 128
+  action_layers: int = 2
+  action_heads: int = 8
+  n_pool_queries: int = 8
+  prior: str = "none"
+  vlm_features: bool = True
+  stage3_stop_grad: bool = False
+  aux_heads: int = 4
+  compute_dtype: str = "float32"
+
+  def __post_init__(self):
+    def need(ok, msg):
+      if not ok:
+        raise ValueError(f"PolicyConfig({self.name!r}): {msg}")
+    need(self.prior in PRIORS, f"prior must be one of {PRIORS}, got {self.prior!r}")
+    need(self.compute_dtype in COMPUTE_DTYPES,
+         f"compute_dtype must be one of {COMPUTE_DTYPES}, got {self.compute_dtype!r}")
+    need(self.pos_emb in POS_EMBS, f"pos_emb must be one of {POS_EMBS}, got {self.pos_emb!r}")
+    need(self.image_size % self.patch_size == 0,
+         f"image_size {self.image_size} is not divisible by patch_size {self.patch_size}")
+    need(self.width % self.n_heads == 0, f"width {self.width} is not divisible by n_heads {self.n_heads}")
+    need(self.width % self.aux_heads == 0, f"width {self.width} is not divisible by aux_heads {self.aux_heads}")
+    need(self.action_width % self.action_heads == 0,
+         f"action_width {self.action_width} is not divisible by action_heads {self.action_heads}")
+    for f in ("width", "depth", "n_heads", "mlp_ratio", "patch_size", "image_size", "n_views", "text_len",
+              "horizon", "motion_mult", "action_width", "action_layers", "action_heads", "n_pool_queries"):
+      need(int(getattr(self, f)) >= 1, f"{f} must be >= 1, got {getattr(self, f)}")
+    need(self.text_layers >= 0, f"text_layers must be >= 0, got {self.text_layers}")
+    need(0.0 <= self.dropout < 1.0, f"dropout must be in [0, 1), got {self.dropout}")
+    if self.pos_emb == "sincos":
+      need(self.width % 4 == 0, f"sincos position embeddings need width divisible by 4, got {self.width}")
+
+  @property
+  def dtype(self):
+    """The compute dtype as a jnp dtype."""
+    return jnp.dtype(self.compute_dtype)
+
+  @property
+  def patches_per_view(self) -> int:
+    """P = (S / p)² tokens per view."""
+    return (self.image_size // self.patch_size) ** 2
+
+  @property
+  def seq_len(self) -> int:
+    """N tokens of the backbone's hidden sequence: K·P patches + L bytes (+ 1 proprio) + H queries."""
+    return self.n_views * self.patches_per_view + self.text_len + int(self.use_proprio) + self.horizon
+
+  def replace(self, **changes) -> "PolicyConfig":
+    return _replace_checked(self, changes)
+
+
+CONFIGS: dict[str, PolicyConfig] = {
+    # CPU default: ~1.5 M parameters, 64×64 views with 8×8 patches.
+    "tiny": PolicyConfig(name="tiny"),
+    # GPU: ViT-S-like backbone on 128×128 views (256 patches per view).
+    "base": PolicyConfig(name="base", width=384, depth=6, n_heads=6, text_layers=2, patch_size=8,
+                         image_size=128, n_views=2, action_width=384, action_heads=8, aux_heads=6,
+                         compute_dtype="bfloat16"),
+}
+
+
+def _replace_checked(cfg: PolicyConfig, overrides: dict) -> PolicyConfig:
+  fields = {f.name for f in dataclasses.fields(PolicyConfig)}
+  unknown = sorted(set(overrides) - fields)
+  if unknown:
+    raise ValueError(f"unknown PolicyConfig field(s) {unknown}; known fields: {sorted(fields)}")
+  return dataclasses.replace(cfg, **overrides)
+
+
+def get_config(name: str = "tiny", **overrides) -> PolicyConfig:
+  """The named preset with ``overrides`` applied.
+
+  Raises:
+    ValueError: unknown preset name or field, or an inconsistent combination.
+  """
+  if name not in CONFIGS:
+    raise ValueError(f"unknown policy config {name!r}; expected one of {sorted(CONFIGS)}")
+  return _replace_checked(CONFIGS[name], overrides)

@@ -1,0 +1,1 @@
+"""Training: the paper's masked objectives per stage (``losses``), optimiser, checkpoints, sharding, loop."""
