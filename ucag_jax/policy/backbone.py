@@ -162,6 +162,7 @@ def vit_apply(params: dict, cfg: PolicyConfig, obs: Observation, *, train: bool 
   text_BxLxD = (nn.embedding_apply(params["byte_emb"], obs.text, dt)
                 + nn.position_apply(params["text_pos"], cfg.text_len, d, dt))
   if cfg.text_layers:
+    text_BxLxD = text_BxLxD.astype(jnp.float32)
     text_BxLxD = nn.encoder_apply(params["text_encoder"], text_BxLxD, text_mask_BxL, n_heads=cfg.n_heads,
                                   dtype=dt, dropout=cfg.dropout, key=k_text)
   tokens.append(text_BxLxD)
@@ -178,7 +179,8 @@ def vit_apply(params: dict, cfg: PolicyConfig, obs: Observation, *, train: bool 
   tokens.append(jnp.broadcast_to(params["queries"]["table"].astype(dt), (B, cfg.horizon, d)))
   masks.append(jnp.ones((B, cfg.horizon), bool))
 
-  x_BxNxD = jnp.concatenate(tokens, axis=1)
+  # The residual stream stays float32; matmuls run in the compute dtype.
+  x_BxNxD = jnp.concatenate([t.astype(jnp.float32) for t in tokens], axis=1)
   mask_BxN = jnp.concatenate(masks, axis=1)
   hidden_BxNxD = nn.encoder_apply(params["encoder"], x_BxNxD, mask_BxN, n_heads=cfg.n_heads, dtype=dt,
                                   dropout=cfg.dropout, key=k_main)

@@ -67,6 +67,7 @@ def motion_head_apply(params: dict, cfg: PolicyConfig, query_feats_BxHxD: jax.Ar
   """``(B, H, D)`` action-query features → ``g_pred (B, H, 30)`` float32."""
   dt = cfg.dtype
   x = nn.dense_apply(params["proj"], nn.layernorm_apply(params["in_norm"], query_feats_BxHxD), dt)
+  x = x.astype(jnp.float32)  # float32 residual stream, compute-dtype matmuls
   for blk in params["blocks"]:
     x = nn.residual_block_apply(blk, x, dt)
   return nn.dense_apply(params["out"], nn.layernorm_apply(params["out_norm"], x), dt).astype(jnp.float32)
@@ -210,7 +211,7 @@ def action_head_apply(params: dict, cfg: PolicyConfig, *, g: jax.Array, g_mask: 
       tokens.append(pool_features(params, cfg, hidden, hidden_mask) + type_Tx1xd[4])
       masks.append(jnp.broadcast_to(jnp.any(hidden_mask, -1, keepdims=True), (B, Q)))
 
-  x_BxMxd = jnp.concatenate(tokens, axis=1)
+  x_BxMxd = jnp.concatenate([t.astype(f32) for t in tokens], axis=1)  # float32 residual stream
   mask_BxM = jnp.concatenate(masks, axis=1)
   y_BxMxd = nn.encoder_apply(params["encoder"], x_BxMxd, mask_BxM, n_heads=cfg.action_heads, dtype=dt,
                              dropout=cfg.dropout, key=key if train else None)

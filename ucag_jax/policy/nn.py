@@ -7,8 +7,9 @@ static ``x_spec(...)`` tree of :class:`Init` leaves (shape, std) from ONE
 random draw (:func:`materialize`): XLA on a CPU takes ~0.5 s to compile each
 separate threefry draw, so a per-leaf ``jax.random.normal`` made the policy's
 init take ~1 min under ``jit``. ``dtype`` (the compute dtype,
-``jnp.bfloat16`` on a GPU) casts activations and weights at use; norms and
-softmax run in float32 and the result goes back to ``dtype``.
+``jnp.bfloat16`` on a GPU) casts activations and weights at each matmul;
+norms and softmax run in float32, and the models keep their residual
+streams in float32 (a residual add returns the stream's dtype).
 
 Shape legend: B batch, L query tokens, M key tokens, D width, F hidden
 width, N heads (``n_heads``), C channels.
