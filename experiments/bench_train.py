@@ -1,0 +1,137 @@
+"""Benchmark: training throughput and model FLOP utilisation per stage.
+
+For each policy config and stage: one jitted, donated ``train_step`` (the
+library's own, ``ucag_jax.train.loop.make_train_step``, with the stage's
+optimiser and frozen groups) on a batch of the real shapes filled with
+random values; samples/s over timed steps after compilation; FLOPs per
+sample counted analytically (``ucag_jax.policy.model.flops_per_sample``:
+matmuls, 2 per multiply-add, training = 3x forward); model FLOP utilisation
+against the peak given with ``--peak-tflops`` (default: the device's dense
+bf16/fp32 peak where known, see ``PEAKS``). With ``--data ROOT`` the host
+loader's batch rate is measured too (the input pipeline must keep up).
+
+    python experiments/bench_train.py --configs tiny --batch 16              # CPU
+    python experiments/bench_train.py --configs tiny,base --batch 128        # GPU
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ucag_jax import layout
+from ucag_jax.data import schema
+from ucag_jax.policy import config as pconfig
+from ucag_jax.policy import model as model_lib
+from ucag_jax.train import loop, losses, optim
+
+#: Dense peak TFLOP/s by device kind and compute dtype (vendor figures, no sparsity).
+PEAKS = {("NVIDIA H100 80GB HBM3", "bfloat16"): 989.0, ("NVIDIA H100 80GB HBM3", "float32"): 66.9,
+         ("NVIDIA H200", "bfloat16"): 989.0, ("NVIDIA H200", "float32"): 66.9}
+
+
+def random_batch(B: int, cfg, seed: int = 0) -> schema.Batch:
+  """A batch of the real shapes with random contents and realistic masks (panda slots)."""
+  rng = np.random.default_rng(seed)
+  b = schema.empty_batch(B, cfg.n_views, cfg.image_size, cfg.horizon)
+  slots = layout.command_mask("panda")
+  fill = {
+      "rgb": rng.integers(0, 256, b.rgb.shape, dtype=np.uint8), "view_mask": np.ones(b.view_mask.shape, bool),
+      "text": rng.integers(32, 127, b.text.shape, dtype=np.uint8), "text_mask": np.ones(b.text_mask.shape, bool),
+      "proprio": rng.normal(size=b.proprio.shape).astype(np.float32) * slots,
+      "proprio_mask": np.broadcast_to(slots, b.proprio_mask.shape).copy(),
+      "g": rng.normal(scale=0.01, size=b.g.shape).astype(np.float32),
+      "g_mask": np.broadcast_to(layout.motion_mask("panda"), b.g_mask.shape).copy(),
+      "cmd": rng.normal(size=b.cmd.shape).astype(np.float32) * slots,
+      "cmd_mask": np.broadcast_to(slots, b.cmd_mask.shape).copy(),
+      "state": rng.normal(size=b.state.shape).astype(np.float32) * slots,
+      "T_base_cam": np.broadcast_to(np.eye(4, dtype=np.float32), b.T_base_cam.shape).copy(),
+      "J": rng.normal(scale=0.1, size=b.J.shape).astype(np.float32) * slots,
+      "geo_valid": np.ones(B, bool), "slot_mask": np.broadcast_to(slots, b.slot_mask.shape).copy(),
+      "anchor_px": rng.uniform(size=b.anchor_px.shape).astype(np.float32),
+      "anchor_px_mask": np.ones(b.anchor_px_mask.shape, bool), "sample_valid": np.ones(B, bool),
+  }
+  return b.replace(**fill)
+
+
+def bench(config: str, stage: int, B: int, steps: int, overrides: dict) -> dict:
+  cfg = pconfig.get_config(config, **overrides)
+  params = model_lib.init_policy(jax.random.PRNGKey(0), cfg)
+  groups = losses.STAGE_TRAINS[stage]
+  ocfg = optim.OptimConfig(lr_backbone=1e-4, lr_action=1e-4, warmup_steps=10, total_steps=1000)
+  tx = ocfg.create(params, groups)
+
+  def loss_fn(p, batch, key):
+    return losses.stage_loss(p, batch, cfg, stage, key=key)
+
+  step = loop.make_train_step(loss_fn, tx, trainable=optim.trainable_mask(params, groups))
+  state = loop.init_state(params, tx, jax.random.PRNGKey(1))
+  batch = jax.device_put(random_batch(B, cfg))
+  t0 = time.perf_counter()
+  state, m = step(state, batch)
+  jax.block_until_ready(m["loss"])
+  compile_s = time.perf_counter() - t0
+  state, m = step(state, batch)
+  jax.block_until_ready(m["loss"])
+  t0 = time.perf_counter()
+  for _ in range(steps):
+    state, m = step(state, batch)
+  jax.block_until_ready(m["loss"])
+  dt = (time.perf_counter() - t0) / steps
+  flops = model_lib.flops_per_sample(cfg)[f"train_stage{stage}"]
+  n_params = sum(model_lib.count_params(params).values())
+  return dict(config=config, stage=stage, batch=B, compile_s=compile_s, step_ms=1e3 * dt, samples_s=B / dt,
+              gflop_sample=flops / 1e9, tflops=flops * B / dt / 1e12, params_m=n_params / 1e6,
+              dtype=str(cfg.compute_dtype), loss=float(m["loss"]))
+
+
+def main():
+  ap = argparse.ArgumentParser()
+  ap.add_argument("--configs", default="tiny")
+  ap.add_argument("--stages", default="1,2,3")
+  ap.add_argument("--batch", type=int, default=16)
+  ap.add_argument("--steps", type=int, default=5)
+  ap.add_argument("--peak-tflops", type=float, default=None, help="device peak for MFU (default: PEAKS)")
+  ap.add_argument("--set", nargs="*", default=[], help="PolicyConfig overrides key=value (e.g. compute_dtype=bfloat16)")
+  ap.add_argument("--data", default=None, help="a store root: also time the host loader's batches/s")
+  args = ap.parse_args()
+  over = {}
+  for kv in args.set:
+    k, v = kv.split("=", 1)
+    over[k] = v if not v.replace(".", "").isdigit() else (float(v) if "." in v else int(v))
+  dev = jax.devices()[0]
+  kind = dev.device_kind
+  print(f"# bench_train  device={kind} x{jax.device_count()} ({platform.machine()})  jax={jax.__version__}")
+  print()
+  print("| config | stage | params (M) | dtype | batch | compile s | step ms | samples/s | GFLOP/sample (train) "
+        "| TFLOP/s | MFU |")
+  print("|---|---|---|---|---|---|---|---|---|---|---|")
+  for config in args.configs.split(","):
+    for stage in map(int, args.stages.split(",")):
+      r = bench(config, stage, args.batch, args.steps, over)
+      peak = args.peak_tflops or PEAKS.get((kind, "bfloat16" if "bfloat16" in r["dtype"] else "float32"))
+      mfu = f"{100 * r['tflops'] / peak:.2f} %" if peak else "n/a (pass --peak-tflops)"
+      print(f"| {config} | {stage} | {r['params_m']:.2f} | {r['dtype']} | {r['batch']} | {r['compile_s']:.1f} | "
+            f"{r['step_ms']:.1f} | {r['samples_s']:.1f} | {r['gflop_sample']:.3f} | {r['tflops']:.4f} | {mfu} |",
+            flush=True)
+  if args.data:
+    from ucag_jax.data import loader as loader_lib
+    cfg = pconfig.get_config(args.configs.split(",")[0], **over)
+    ld = loader_lib.Loader(args.data, loader_lib.LoaderConfig(batch_size=args.batch, n_views=cfg.n_views,
+                                                            image_size=cfg.image_size))
+    ld.batch(0)
+    t0 = time.perf_counter()
+    n = 5
+    for i in range(1, n + 1):
+      ld.batch(i)
+    dt = (time.perf_counter() - t0) / n
+    print(f"\nhost loader ({args.data}): {args.batch / dt:.1f} samples/s ({1e3 * dt:.0f} ms per batch of {args.batch})")
+
+
+if __name__ == "__main__":
+  main()
