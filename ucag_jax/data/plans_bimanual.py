@@ -39,23 +39,26 @@ class _Phases:
 
   def __init__(self, p1_world: jax.Array, R_world: jax.Array):
     self._now = {"target": [p1_world[0], p1_world[1]], "gamma": [jnp.ones(()), jnp.ones(())],
-                 "approach": [R_world[0, :, 2], R_world[1, :, 2]]}
+                 "approach": [R_world[0, :, 2], R_world[1, :, 2]],
+                 "closing": [R_world[0, :, 0], R_world[1, :, 0]]}
     self._rows = {k: [] for k in self._now}
     self.steps, self.aligns, self.max_steps = [], [], []
 
   def add(self, steps: int, left=None, right=None, gamma=(None, None), approach=(None, None),
-          align=(False, False), max_step_m: float = scripted.DEFAULT_MAX_STEP_M):
+          closing=(None, None), align=(False, False), max_step_m: float = scripted.DEFAULT_MAX_STEP_M):
     """One phase of ``steps`` control steps.
 
     Args:
       left, right: ``(3,)`` new p1 target of that arm (world, m).
       gamma: per arm, new openness in [0, 1].
       approach: per arm, new ``(3,)`` approach direction (world).
+      closing: per arm, new ``(3,)`` direction of the frame's x axis (world; scripts with
+        ``orient=True``).
       align: per arm (bool, may be traced), turn the closing axis to the script's yaw target in
         this phase.
       max_step_m: clip of each p1 step in this phase (m per control step).
     """
-    for key, new in (("target", (left, right)), ("gamma", gamma), ("approach", approach)):
+    for key, new in (("target", (left, right)), ("gamma", gamma), ("approach", approach), ("closing", closing)):
       for m in range(2):
         if new[m] is not None:
           self._now[key][m] = jnp.asarray(new[m], jnp.float32)
@@ -65,14 +68,16 @@ class _Phases:
     self.max_steps.append(float(max_step_m))
     return self
 
-  def script(self, yaw_target_rad, yaw_period_rad, active=(True, True)) -> scripted.Script:
-    """``yaw_target_rad (2,)``, ``yaw_period_rad (2,)``: see :class:`~ucag_jax.sim.scripted.Script`."""
+  def script(self, yaw_target_rad, yaw_period_rad, active=(True, True), orient: bool = False) -> scripted.Script:
+    """``yaw_target_rad (2,)``, ``yaw_period_rad (2,)``: see :class:`~ucag_jax.sim.scripted.Script`;
+    ``orient``: hold / turn to the full frame (approach and closing axis), else the approach only."""
     f32 = lambda x: jnp.asarray(x, jnp.float32)
     return scripted.Script(
         target_world=f32(jnp.stack(self._rows["target"])), gamma=f32(jnp.stack(self._rows["gamma"])),
         phase_end=jnp.asarray(np.cumsum(self.steps), jnp.int32), active=jnp.asarray(active),
         yaw_target_rad=f32(yaw_target_rad), align=jnp.stack(self.aligns),
-        yaw_period_rad=f32(yaw_period_rad), max_step_m=f32(self.max_steps), approach_world=f32(jnp.stack(self._rows["approach"])))
+        yaw_period_rad=f32(yaw_period_rad), max_step_m=f32(self.max_steps), approach_world=f32(jnp.stack(self._rows["approach"])),
+        closing_world=f32(jnp.stack(self._rows["closing"])) if orient else None)
 
 
 def _obj_pose(scene, qpos: jax.Array, names: Sequence[str], index=0) -> tuple[jax.Array, jax.Array]:
@@ -80,6 +85,11 @@ def _obj_pose(scene, qpos: jax.Array, names: Sequence[str], index=0) -> tuple[ja
   poses = scene.static.object_poses(qpos)[jnp.asarray([scene.static.object_index(n) for n in names])]
   pose = poses[index]
   return pose[:3], scripted._yaw_rad(pose[3:7])
+
+
+def _pick(choices: Sequence[jax.Array], index) -> jax.Array:
+  """``choices[index]`` for a traced integer ``index`` (arrays of one shape)."""
+  return jnp.stack(choices)[index]
 
 
 _E_X = jnp.array([1.0, 0.0, 0.0])
@@ -213,13 +223,50 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
   return ph.script(yaw_target_rad=yaws, yaw_period_rad=jnp.full(2, np.pi / 2))
 
 
+# ---- humanoid (gr1) ---------------------------------------------------------------------------------
+# GR1's hands point forward with the palms facing each other (left palm -y, right palm +y); each
+# reaches (with that orientation) only to about y = 0 in front of the table (shoulder roll limits).
+# The open thumb reaches at most ~5.8 cm off the palm plane, 1.5 cm behind p1, and the closed hand
+# encloses ~3.5 cm: less than the carton (5.6 cm square) or the bread (6.4 x 6 cm). One hand cannot
+# enclose them, two hands cannot meet round them where they lie, so the humanoid plans are best
+# effort (see experiments/results/expert_success_bimanual_cpu.md).
+_HU_OBJECTS = ("bread", "carton")
+# p1 relative to the object's centre when closing: along the hand's palm normal (m), then world up.
+_HU_GRASP_PALM_M = 0.01
+_HU_GRASP_DZ_M = 0.02
+
+
+def _side_select(side, value, hold_left, hold_right):
+  """Per arm: ``value`` for the arm on ``side`` (0 left, traced), the ``hold_*`` for the other."""
+  return jnp.where(side == 0, value, hold_left), jnp.where(side == 1, value, hold_right)
+
+
+def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The hand on the object's side (``choice[1]``): above it, down beside it, close, lift; the
+  other hand holds still. Best effort: the object is wedged between thumb and fingers."""
+  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
+  side = params.choice[1]
+  n_palm = _pick([R_world[0, :, 0], R_world[1, :, 0]], side)
+  at = pos + _HU_GRASP_PALM_M * n_palm + _HU_GRASP_DZ_M * _E_Z
+  ph = _Phases(p1_world, R_world)
+  for steps, tgt, g in ((25, at + 0.10 * _E_Z, 1.0), (20, at, 1.0), (20, at, 0.0), (30, at + 0.10 * _E_Z, 0.0),
+                        (10, at + 0.10 * _E_Z, 0.0)):
+    left, right = _side_select(side, tgt, p1_world[0], p1_world[1])
+    g_l, g_r = _side_select(side, g, 1.0, 1.0)
+    ph.add(steps, left=left, right=right, gamma=(g_l, g_r), max_step_m=0.012 if g == 0.0 else 0.02)
+  return ph.script(yaw_target_rad=jnp.zeros(2), yaw_period_rad=jnp.full(2, np.pi)).replace(approach_world=None)
+
+
 PLANS: dict[str, PlanFn] = {
     "handover_block": plan_handover_block,
     "lift_tray": plan_lift_tray,
     "place_cube_side_plate": plan_place_cube_side_plate,
     "cubes_in_box": plan_cubes_in_box,
+    "lift_object": plan_lift_object,
 }
-FAMILIES: dict[str, tuple[str, ...]] = {name: ("bimanual",) for name in PLANS}
+_HUMANOID_TASKS = ("tray_to_plate", "lift_object", "object_in_box", "handover_object")
+FAMILIES: dict[str, tuple[str, ...]] = {
+    name: ("humanoid",) if name in _HUMANOID_TASKS else ("bimanual",) for name in PLANS}
 
 for _name, _fn in PLANS.items():
   experts.register(_name, FAMILIES[_name])(_fn)

@@ -167,6 +167,10 @@ class Script:
       phase, at most :data:`MAX_TILT_STEP_RAD` per step (:func:`tilt_step_rad`);
       p0 then moves differently from p1 (a rigid rotation about p1). None: the
       frame keeps its approach (Δp0 = Δp1).
+    closing_world: optional ``(P, 2, 3)``, with ``approach_world`` only: the
+      direction the frame's x axis (a gripper's closing direction, a hand's
+      palm normal) turns towards, made orthogonal to the approach; the frame
+      then turns to the full orientation (:func:`orient_step_rad`).
     track_p0: static, human hand only: ``target_world`` is for the wrist p0
       (kp00), not p1 (curling the fingers moves p1 relative to the wrist, and
       a p1 target would drag the wrist along while the hand closes).
@@ -182,6 +186,7 @@ class Script:
   hinge_rad: jax.Array | None = None
   yaw_period_rad: jax.Array | None = None
   approach_world: jax.Array | None = None
+  closing_world: jax.Array | None = None
   track_p0: bool = _pytree.static_field(default=False)
 
 
@@ -337,6 +342,19 @@ def tilt_step_rad(R_world: jax.Array, approach_world: jax.Array, gain: float = D
   return axis_sin * (step / jnp.maximum(sin, 1e-6))  # sin -> 0: angle -> 0 too, the ratio stays bounded
 
 
+def orient_step_rad(R_world: jax.Array, approach_world: jax.Array, closing_world: jax.Array,
+                    gain: float = DEFAULT_GAIN) -> jax.Array:
+  """``(3,)`` world rotation vector of one step turning the frame ``R_world (3, 3)`` towards
+  ``[x, z × x, z]`` (z = ``approach_world (3,)``, x = ``closing_world (3,)`` without its part
+  along z): ``gain`` times the rotation's log, its norm clipped to :data:`MAX_TILT_STEP_RAD`."""
+  z = geometry.normalize(approach_world)
+  x = geometry.normalize(closing_world - jnp.dot(closing_world, z) * z)
+  R_target = jnp.stack([x, jnp.cross(z, x), z], axis=1)
+  w = gain * geometry.so3_log(R_target @ R_world.T)
+  n = geometry.safe_norm(w)  # safe: zero on target
+  return w * jnp.minimum(1.0, MAX_TILT_STEP_RAD / jnp.maximum(n, 1e-9))
+
+
 # ---- robots: resolved-rate through translate ---------------------------------------------------
 
 
@@ -350,8 +368,9 @@ def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.
   the optical axis ``a`` (the only rotation the rows leave free once p0 and p1
   move together is the one about the p0→p1 axis, vertical for a top grasp).
   With ``script.approach_world``, the frame also turns by ``ω`` = tilt
-  (:func:`tilt_step_rad`) + ``ω_z`` z about p1: ``Δp0 = Δp1 + ω × (p0 - p1)``
-  and ``Δψ = ω · a``, rows that one rigid motion satisfies.
+  (:func:`tilt_step_rad`, or :func:`orient_step_rad` with ``closing_world``)
+  + ``ω_z`` z about p1: ``Δp0 = Δp1 + ω × (p0 - p1)`` and ``Δψ = ω · a``, rows
+  that one rigid motion satisfies.
 
   Args:
     script: one environment's :class:`Script`.
@@ -375,7 +394,10 @@ def motion_step(script: Script, t: jax.Array, p1_world: jax.Array, R_world: jax.
   if script.approach_world is not None:
     if p0_world is None:
       raise ValueError("a script with approach_world needs p0_world")
-    omega = jax.vmap(tilt_step_rad)(R_world, script.approach_world[phase])  # (2, 3)
+    if script.closing_world is None:
+      omega = jax.vmap(tilt_step_rad)(R_world, script.approach_world[phase])  # (2, 3)
+    else:
+      omega = jax.vmap(orient_step_rad)(R_world, script.approach_world[phase], script.closing_world[phase])
     omega = omega + w_z[:, None] * jnp.array([0.0, 0.0, 1.0], omega.dtype)
     dp0_cam = (dp_world + jnp.cross(omega, p0_world - p1_world)) @ T_world_cam[:3, :3]
     dpsi = (omega @ T_world_cam[:3, 2]).astype(dp_cam.dtype)
