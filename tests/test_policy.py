@@ -81,11 +81,13 @@ def _attention_case(key):
 
   kv2 = kv.at[1, 2:].set(1e3).at[2].set(-1e3)
   grads = jax.grad(lambda p, kv: jnp.sum(f(p, kv) ** 2), argnums=(0, 1))(p, kv)
-  return p, f(p, kv), f(p, kv2), grads
+  fused = nn.attention_apply(p, x, kv, mask, n_heads=2, impl="xla")  # jax.nn.dot_product_attention
+  return p, f(p, kv), f(p, kv2), grads, fused
 
 
 def test_attention_masks_keys_and_fully_masked_rows_are_finite():
-  p, out, out2, g = _attention_case(jax.random.key(1))
+  p, out, out2, g, fused = _attention_case(jax.random.key(1))
+  np.testing.assert_allclose(fused, out, atol=1e-5)
   assert np.isfinite(np.asarray(out)).all()
   # A row without valid keys gets exactly zero attention (only the output bias).
   np.testing.assert_allclose(out[2], jnp.broadcast_to(p["o"]["b"], (4, 8)), atol=0)
@@ -153,10 +155,10 @@ def test_predict_equals_stage3():
   out = U.jit_apply(3)(params, U.as_jax(batch))
   for v in out.values():
     assert np.isfinite(np.asarray(v)).all()
-  g, cmd = U.fast_jit(functools.partial(model.predict, cfg=cfg))(params, rgb=batch.rgb, view_mask=batch.view_mask, text=batch.text,
-                         text_mask=batch.text_mask, proprio=batch.proprio, proprio_mask=batch.proprio_mask,
-                         T_base_cam=batch.T_base_cam, J=batch.J, slot_mask=batch.slot_mask, state=batch.state,
-                         motion_mask=batch.g_mask)
+  predict = U.fast_jit(functools.partial(model.predict, cfg=cfg))
+  g, cmd = predict(params, rgb=batch.rgb, view_mask=batch.view_mask, text=batch.text, text_mask=batch.text_mask,
+                   proprio=batch.proprio, proprio_mask=batch.proprio_mask, T_base_cam=batch.T_base_cam, J=batch.J,
+                   slot_mask=batch.slot_mask, state=batch.state, motion_mask=batch.g_mask)
   np.testing.assert_allclose(g, out["g_pred"], atol=2e-5)
   # predict has no geo_valid: compare the samples with geometry.
   np.testing.assert_allclose(cmd[:2], out["cmd_pred"][:2], atol=2e-5)

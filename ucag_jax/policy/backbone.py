@@ -164,7 +164,7 @@ def vit_apply(params: dict, cfg: PolicyConfig, obs: Observation, *, train: bool 
   if cfg.text_layers:
     text_BxLxD = text_BxLxD.astype(jnp.float32)
     text_BxLxD = nn.encoder_apply(params["text_encoder"], text_BxLxD, text_mask_BxL, n_heads=cfg.n_heads,
-                                  dtype=dt, dropout=cfg.dropout, key=k_text)
+                                  dtype=dt, impl=cfg.attention, dropout=cfg.dropout, key=k_text)
   tokens.append(text_BxLxD)
   masks.append(text_mask_BxL)
 
@@ -183,7 +183,7 @@ def vit_apply(params: dict, cfg: PolicyConfig, obs: Observation, *, train: bool 
   x_BxNxD = jnp.concatenate([t.astype(jnp.float32) for t in tokens], axis=1)
   mask_BxN = jnp.concatenate(masks, axis=1)
   hidden_BxNxD = nn.encoder_apply(params["encoder"], x_BxNxD, mask_BxN, n_heads=cfg.n_heads, dtype=dt,
-                                  dropout=cfg.dropout, key=k_main)
+                                  impl=cfg.attention, dropout=cfg.dropout, key=k_main)
   return BackboneOutput(hidden=hidden_BxNxD, hidden_mask=mask_BxN,
                         query_feats=hidden_BxNxD[:, -cfg.horizon:], token_view=jnp.asarray(token_view(cfg)))
 
@@ -245,7 +245,8 @@ def aux_head_apply(params: dict, cfg: PolicyConfig, out: BackboneOutput) -> jax.
   q_BxAxD = jnp.broadcast_to(params["queries"]["table"].astype(dt), (B, N_AUX, d))
 
   def one_view(mask_BxN):
-    return nn.attention_apply(params["attn"], q_BxAxD, hidden_BxNxD, mask_BxN, n_heads=cfg.aux_heads, dtype=dt)
+    return nn.attention_apply(params["attn"], q_BxAxD, hidden_BxNxD, mask_BxN, n_heads=cfg.aux_heads, dtype=dt,
+                              impl=cfg.attention)
 
   att_BxKxAxD = jax.vmap(one_view, in_axes=1, out_axes=1)(view_mask_BxKxN)
   uv_BxKxAx2 = nn.mlp_apply(params["mlp"], nn.layernorm_apply(params["out_norm"], q_BxAxD[:, None] + att_BxKxAxD),

@@ -20,6 +20,7 @@ from ucag_jax.data import schema
 PRIORS = ("none", "analytic")
 COMPUTE_DTYPES = ("float32", "bfloat16")
 POS_EMBS = ("learned", "sincos")
+ATTENTIONS = ("einsum", "xla", "cudnn")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +59,8 @@ class PolicyConfig:
     aux_heads: attention heads of the auxiliary pixel head (divides ``width``).
     compute_dtype: "float32" or "bfloat16" (activations and weights at use;
       params stay float32).
+    attention: "einsum" (masked softmax over float32 logits, any backend),
+      "xla" or "cudnn" (``jax.nn.dot_product_attention``; cudnn: GPU, bf16).
   """
 
   name: str = "tiny"
@@ -85,6 +88,7 @@ class PolicyConfig:
   stage3_stop_grad: bool = False
   aux_heads: int = 4
   compute_dtype: str = "float32"
+  attention: str = "einsum"
 
   def __post_init__(self):
     def need(ok, msg):
@@ -94,6 +98,9 @@ class PolicyConfig:
     need(self.compute_dtype in COMPUTE_DTYPES,
          f"compute_dtype must be one of {COMPUTE_DTYPES}, got {self.compute_dtype!r}")
     need(self.pos_emb in POS_EMBS, f"pos_emb must be one of {POS_EMBS}, got {self.pos_emb!r}")
+    need(self.attention in ATTENTIONS, f"attention must be one of {ATTENTIONS}, got {self.attention!r}")
+    need(self.attention != "cudnn" or self.compute_dtype == "bfloat16",
+         "attention='cudnn' needs compute_dtype='bfloat16'")
     need(self.image_size % self.patch_size == 0,
          f"image_size {self.image_size} is not divisible by patch_size {self.patch_size}")
     need(self.width % self.n_heads == 0, f"width {self.width} is not divisible by n_heads {self.n_heads}")

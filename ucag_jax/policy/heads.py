@@ -135,7 +135,7 @@ def pool_features(params: dict, cfg: PolicyConfig, hidden_BxNxD: jax.Array, hidd
   B, _, d = hidden_BxNxD.shape
   q_BxQxD = jnp.broadcast_to(pp["queries"]["table"].astype(dt), (B, cfg.n_pool_queries, d))
   pooled_BxQxD = nn.attention_apply(pp["attn"], q_BxQxD, nn.layernorm_apply(pp["norm"], hidden_BxNxD),
-                                    hidden_mask_BxN, n_heads=cfg.n_heads, dtype=dt)
+                                    hidden_mask_BxN, n_heads=cfg.n_heads, dtype=dt, impl=cfg.attention)
   return _proj_apply(pp["proj"], q_BxQxD + pooled_BxQxD, dt)
 
 
@@ -214,6 +214,6 @@ def action_head_apply(params: dict, cfg: PolicyConfig, *, g: jax.Array, g_mask: 
   x_BxMxd = jnp.concatenate([t.astype(f32) for t in tokens], axis=1)  # float32 residual stream
   mask_BxM = jnp.concatenate(masks, axis=1)
   y_BxMxd = nn.encoder_apply(params["encoder"], x_BxMxd, mask_BxM, n_heads=cfg.action_heads, dtype=dt,
-                             dropout=cfg.dropout, key=key if train else None)
+                             impl=cfg.attention, dropout=cfg.dropout, key=key if train else None)
   delta_BxHx80 = nn.dense_apply(params["out"], y_BxMxd[:, :H], dt).astype(f32)
   return jnp.where(slot_mask_Bx80[:, None, :], base_BxHx80 + delta_BxHx80, 0.0)

@@ -185,8 +185,13 @@ def init_attention(key, d: int, d_kv: Optional[int] = None) -> dict:
   return materialize(attention_spec(d, d_kv), key)
 
 
+#: Attention implementations: our einsum + masked softmax (float32 logits), or
+#: ``jax.nn.dot_product_attention`` with XLA's or cuDNN's (fused, GPU) kernel.
+ATTENTION_IMPLS = ("einsum", "xla", "cudnn")
+
+
 def attention_apply(p: dict, x_BxLxD: jax.Array, kv_BxMxC: jax.Array, mask_BxM: Optional[jax.Array],
-                    *, n_heads: int, dtype=None) -> jax.Array:
+                    *, n_heads: int, dtype=None, impl: str = "einsum") -> jax.Array:
   """Cross-attention of queries ``x`` over keys/values ``kv`` with a boolean key mask.
 
   Args:
@@ -196,6 +201,7 @@ def attention_apply(p: dict, x_BxLxD: jax.Array, kv_BxMxC: jax.Array, mask_BxM: 
     mask_BxM: ``(B, M)`` bool, True where a key may be attended; None = all.
     n_heads: N, divides D.
     dtype: compute dtype (default x's).
+    impl: one of :data:`ATTENTION_IMPLS` ("cudnn" needs a GPU and bf16/f16).
 
   Returns:
     ``(B, L, D)``. A query row with no valid key gets exactly zero (the
@@ -214,7 +220,18 @@ def attention_apply(p: dict, x_BxLxD: jax.Array, kv_BxMxC: jax.Array, mask_BxM: 
                               preferred_element_type=jnp.float32) / math.sqrt(Dh)
   if mask_BxM is None:
     mask_BxM = jnp.ones((B, M), bool)
-  mask_Bx1x1xM = jnp.asarray(mask_BxM, bool)[:, None, None, :]
+  mask_BxM = jnp.asarray(mask_BxM, bool)
+  if impl != "einsum":
+    if impl not in ATTENTION_IMPLS:
+      raise ValueError(f"unknown attention impl {impl!r}; expected one of {ATTENTION_IMPLS}")
+    any_valid_B = jnp.any(mask_BxM, axis=-1)
+    # A fused kernel may give NaN for a row without keys: let such rows see key 0, then zero them.
+    safe_BxM = mask_BxM.at[:, 0].set(mask_BxM[:, 0] | ~any_valid_B)
+    out_BxLxNxH = jax.nn.dot_product_attention(q_BxLxNxH, k_BxMxNxH, v_BxMxNxH, mask=safe_BxM[:, None, None, :],
+                                               implementation=impl)
+    out_BxLxNxH = jnp.where(any_valid_B[:, None, None, None], out_BxLxNxH, 0.0).astype(dtype)
+    return dense_apply(p["o"], out_BxLxNxH.reshape(B, L, D), dtype)
+  mask_Bx1x1xM = mask_BxM[:, None, None, :]
   logits_BxNxLxM = jnp.where(mask_Bx1x1xM, logits_BxNxLxM, _MASKED_LOGIT)
   att_BxNxLxM = jax.nn.softmax(logits_BxNxLxM, axis=-1)
   # Rows without any valid key: the softmax is uniform over masked keys; zero them.
@@ -225,9 +242,9 @@ def attention_apply(p: dict, x_BxLxD: jax.Array, kv_BxMxC: jax.Array, mask_BxM: 
 
 
 def self_attention_apply(p: dict, x_BxLxD: jax.Array, mask_BxL: Optional[jax.Array], *, n_heads: int,
-                         dtype=None) -> jax.Array:
+                         dtype=None, impl: str = "einsum") -> jax.Array:
   """Self-attention ``(B, L, D) -> (B, L, D)``; ``mask_BxL`` marks valid keys."""
-  return attention_apply(p, x_BxLxD, x_BxLxD, mask_BxL, n_heads=n_heads, dtype=dtype)
+  return attention_apply(p, x_BxLxD, x_BxLxD, mask_BxL, n_heads=n_heads, dtype=dtype, impl=impl)
 
 
 # ---- Transformer encoder ----------------------------------------------------------
@@ -250,11 +267,11 @@ def _dropout(x, rate, key):
 
 
 def encoder_layer_apply(p: dict, x_BxLxD: jax.Array, mask_BxL: Optional[jax.Array], *, n_heads: int,
-                        dtype=None, dropout: float = 0.0, key=None) -> jax.Array:
+                        dtype=None, dropout: float = 0.0, key=None, impl: str = "einsum") -> jax.Array:
   """``x + attn(ln1(x)); x + mlp(ln2(x))``: ``(B, L, D) -> (B, L, D)`` (dropout on both branches when keyed)."""
   k1, k2 = (None, None) if key is None else jax.random.split(key)
   h = self_attention_apply(p["attn"], layernorm_apply(p["ln1"], x_BxLxD), mask_BxL, n_heads=n_heads,
-                           dtype=dtype)
+                           dtype=dtype, impl=impl)
   x_BxLxD = x_BxLxD + _dropout(h, dropout, k1).astype(x_BxLxD.dtype)
   h = mlp_apply(p["mlp"], layernorm_apply(p["ln2"], x_BxLxD), dtype)
   return x_BxLxD + _dropout(h, dropout, k2).astype(x_BxLxD.dtype)
@@ -279,14 +296,15 @@ def init_encoder(key, n_layers: int, d: int, d_mlp: int) -> dict:
 
 
 def encoder_apply(p: dict, x_BxLxD: jax.Array, mask_BxL: Optional[jax.Array], *, n_heads: int,
-                  dtype=None, dropout: float = 0.0, key=None) -> jax.Array:
+                  dtype=None, dropout: float = 0.0, key=None, impl: str = "einsum") -> jax.Array:
   """Run every layer (``lax.scan``) then the final norm: ``(B, L, D) -> (B, L, D)``."""
   n_layers = jax.tree.leaves(p["layers"])[0].shape[0]
   keys = None if key is None else jax.random.split(key, n_layers)
 
   def body(x, layer_and_key):
     layer, k = layer_and_key
-    return encoder_layer_apply(layer, x, mask_BxL, n_heads=n_heads, dtype=dtype, dropout=dropout, key=k), None
+    return encoder_layer_apply(layer, x, mask_BxL, n_heads=n_heads, dtype=dtype, dropout=dropout, key=k,
+                               impl=impl), None
 
   x_BxLxD, _ = jax.lax.scan(body, x_BxLxD, (p["layers"], keys))
   return layernorm_apply(p["norm"], x_BxLxD)
