@@ -64,6 +64,7 @@ class Job:
 
 def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Job]:
   """The shards of a mixture, in a fixed order (``tasks``: only these task names)."""
+  from ucag_jax.data import experts
   from ucag_jax.sim import tasks as tasks_lib
   jobs = []
   for emb in embodiments:
@@ -71,11 +72,25 @@ def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Jo
     for task in tasks_lib.demo_tasks_for(emb):
       if tasks is not None and task.name not in tasks:
         continue
+      try:
+        experts.get_plan(task.name, emb)
+      except KeyError:
+        _warn_once(f"[data] no expert plan for {task.name!r} on {emb!r}: it has no demonstrations in the mixture")
+        continue
       for variant in variants:
         n = episodes if not variant else max(1, episodes // 2)
         parts = [per_shard] * (n // per_shard) + ([n % per_shard] if n % per_shard else [])
         jobs += [Job(emb, task.name, variant, i, k) for i, k in enumerate(parts)]
   return jobs
+
+
+_WARNED: set = set()
+
+
+def _warn_once(msg: str) -> None:
+  if msg not in _WARNED:
+    _WARNED.add(msg)
+    print(msg, file=sys.stderr, flush=True)
 
 
 def _stats_path(root: pathlib.Path, shard: str) -> pathlib.Path:
