@@ -12,6 +12,17 @@ Public API (everything else is private and may change):
 * ``ucag_jax.translation`` — ``translate``, ``anchor_jacobian``.
 * ``ucag_jax.embodiments`` — ``get``, ``names``, ``register``.
 
+Subpackages (imported on demand; each lists its own public surface):
+
+* ``ucag_jax.sim`` — scenes, renderer, tasks, ``Env`` (MJX / C MuJoCo), perturbations.
+* ``ucag_jax.data`` — ``schema`` (``Episode``, ``Batch``), ``experts``, ``store``,
+  ``generate``, ``loader``, ``adapters``, ``inspect``.
+* ``ucag_jax.policy`` — ``get_config``, ``init_policy``, ``policy_apply``, ``predict``.
+* ``ucag_jax.train`` — ``losses``, ``optim``, ``checkpoint``, ``loop``, ``stages``
+  (``python -m ucag_jax.train``).
+* ``ucag_jax.eval`` — ``suites``, ``rollout``, ``policies``, ``report``
+  (``python -m ucag_jax.eval``).
+
 Shape legend: B batch, E embodiment, H horizon, K views, J joints, S sites,
 T time.
 """
