@@ -89,10 +89,11 @@ def main(argv=None) -> int:
     if ekey not in env_cache:
       env_cache[ekey] = envs.Env(item.embodiment, tasks.get_task(item.task), backend=backend, image_size=size)
     env = env_cache[ekey]
-    if ekey not in pol_cache:
-      pol_cache[ekey] = (policies.OraclePolicy(env) if a.mode == "oracle"
+    pkey = ekey if a.mode == "oracle" else "learned"  # one learned policy (one jit) for every env
+    if pkey not in pol_cache:
+      pol_cache[pkey] = (policies.OraclePolicy(env) if a.mode == "oracle"
                          else policies.LearnedPolicy(params, cfg, a.mode, k=a.k))
-    pol = pol_cache[ekey]
+    pol = pol_cache[pkey]
     bar.set_description(f"{suite_name}:{item.name}")
     t0 = time.time()
     res = rollout.evaluate(env, pol, item.seeds(n_ep), perturbation=item.perturbation, max_steps=max_steps,

@@ -333,14 +333,16 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
   state, setup, texts = start(env, seeds, perturbation)
   post = post_spec(env, perturbation)
   obs_fn = jax.vmap(lambda s, *a: observe_one(env, s, post, *a))
-  observe = _cached(("obs", id(env), post), lambda: jax.jit(obs_fn))
+  # observe_one reads only the scene (robot, cameras, render model), not the task: one compile per
+  # embodiment and post-render spec serves every task of that scene.
+  observe = _cached(("obs", env.scene.embodiment, env.image_size, env.backend, post), lambda: jax.jit(obs_fn))
   obs0 = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
   ctx = policy.init(env, state, obs0, setup)
   first = np.full(B, -1, np.int64)
   if env.backend == "mjx":
     state, ever, final, first, vid = _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video)
   else:
-    act = _cached(("act", id(env), id(policy)), lambda: jax.jit(policy.act))
+    act = _cached(("act", id(policy)), lambda: jax.jit(policy.act))  # retraces per embodiment only
     frames = []
     for i in range(n_plan):
       obs = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
