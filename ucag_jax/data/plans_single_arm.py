@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ucag_jax import geometry
 from ucag_jax.data import experts
 from ucag_jax.data.experts import Phase
 from ucag_jax.sim import scripted
@@ -29,13 +30,42 @@ _PLATES = tasks._SA_PLATES
 _SIDES_Y = (1.0, -1.0)  # "left" is +y, "right" is -y (tasks.SIDES order)
 
 
+def _up(p, dz_m):
+  return p + dz_m * _UP
+
+
+# ---- clearance to the other objects (choosing among symmetric grasps) ---------------------------------------
+
+
+def _box_distance_xy(p_xy, centre_xy, yaw, half_xy):
+  """Distance (m) from a point to a yawed rectangle in the plane (0 inside). ``p_xy (2,)``."""
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  d = p_xy - centre_xy
+  local = jnp.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+  out = jnp.maximum(jnp.abs(local) - half_xy, 0.0)
+  return jnp.sqrt(jnp.sum(out * out) + 1e-12)  # eps: finite gradient inside
+
+
+def _clearance_m(scene, qpos, skip_index, points_xy):
+  """``()`` smallest xy distance (m) from ``points_xy (N, 2)`` to the footprint of any object
+  but ``skip_index`` (the one being grasped; may be traced)."""
+  st = scene.static
+  poses = st.object_poses(qpos)  # (O, 7)
+  yaws = jax.vmap(scripted._yaw_rad)(poses[:, 3:7])
+  half = jnp.asarray(st.obj_half)[:, :2]
+  d = jax.vmap(lambda p: jax.vmap(lambda c, y, h: _box_distance_xy(p, c, y, h))(poses[:, :2], yaws, half))(points_xy)
+  others = jnp.arange(len(st.object_names)) != skip_index
+  return jnp.min(jnp.where(others[None], d, jnp.inf))
+
+
 def _cube_index(scene, choice):
   """Scene object index of cube ``_CUBES[choice]`` (``choice`` may be traced)."""
   return jnp.asarray([scene.static.object_index(c) for c in _CUBES])[choice]
 
 
-def _up(p, dz_m):
-  return p + dz_m * _UP
+def _square_yaw(yaw):
+  """A square object's yaw folded into [-pi/4, pi/4) (the least turn)."""
+  return (yaw + jnp.pi / 4) % (jnp.pi / 2) - jnp.pi / 4
 
 
 # ---- panda -------------------------------------------------------------------------------------------------
@@ -44,6 +74,7 @@ _P_ABOVE_M = 0.12  # approach height above the grasp point
 _P_LIFT_M = 0.15
 _P_SLOW_M = 0.012  # step clip while carrying / lowering a held object (m per step)
 _P_PUSH_GAMMA = 0.25  # finger opening while pushing: a 3 cm notch, narrower than a cube
+_P_FINGER_M = 0.046  # open fingers' pads from p1 along the closing axis
 
 
 def _panda_pick(pos, grasp_dz_m=0.0):
@@ -67,11 +98,28 @@ def _yaws(yaw):
   return jnp.stack([yaw, yaw])
 
 
+def _panda_cube_script(phases, scene, qpos, cube_choice):
+  """The script of a plan that grasps cube ``_CUBES[cube_choice]``: the gripper closes across
+  whichever pair of faces leaves its open fingers (4.6 cm either side of p1) farther from
+  the other objects (a finger landing on a neighbour shoves it away); ties: the first pair."""
+  i = _cube_index(scene, cube_choice)
+  pose = scene.static.object_poses(qpos)[i]
+  cands = _square_yaw(scripted._yaw_rad(pose[3:7])) + jnp.array([0.0, np.pi / 2])
+
+  def clearance(yaw):
+    axis = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+    return _clearance_m(scene, qpos, i, jnp.stack([pose[:2] + _P_FINGER_M * axis, pose[:2] - _P_FINGER_M * axis]))
+
+  score = jnp.minimum(jax.vmap(clearance)(cands), 0.02) - jnp.array([0.0, 1e-3])
+  yaw = cands[jnp.argmax(score)]
+  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw), yaw_period_rad=(np.pi, np.pi))
+
+
 @experts.register("pick_cube", "single_arm")
 def panda_pick_cube(scene, task, params, p1_world, R_world, qpos):
-  pos, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  pos, _ = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
   phases = _panda_pick(pos) + [Phase(_up(pos, _P_LIFT_M), 0.0, 30, max_step_m=_P_SLOW_M)]
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw))
+  return _panda_cube_script(phases, scene, qpos, params.choice[0])
 
 
 @experts.register("pick_bread", "single_arm")
@@ -89,25 +137,25 @@ def _rest_z(scene, obj: str, support_top_z):
 @experts.register("place_cube_on_plate", "single_arm")
 def panda_place_cube_on_plate(scene, task, params, p1_world, R_world, qpos):
   st = scene.static
-  pos, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  pos, _ = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
   plate, _ = experts.chosen_object(scene, qpos, _PLATES, params.choice[1])
   plate_top = plate[2] + st.obj_support_z[st.object_index(_PLATES[0])]
   at = jnp.stack([plate[0], plate[1], _rest_z(scene, _CUBES[0], plate_top) + 0.008])
   phases = (_panda_pick(pos) + [Phase(_up(pos, 0.1), 0.0, 15, max_step_m=_P_SLOW_M)]
             + _panda_place(at, st.table_top_z + 0.15))
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw))
+  return _panda_cube_script(phases, scene, qpos, params.choice[0])
 
 
 @experts.register("stack_cubes", "single_arm")
 def panda_stack_cubes(scene, task, params, p1_world, R_world, qpos):
   st = scene.static
-  top, yaw = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
+  top, _ = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
   bottom, _ = experts.chosen_object(scene, qpos, _CUBES, params.choice[1])
   bottom_top = bottom[2] + st.obj_half[st.object_index(_CUBES[0]), 2]
   at = jnp.stack([bottom[0], bottom[1], _rest_z(scene, _CUBES[0], bottom_top) + 0.008])
   phases = (_panda_pick(top) + [Phase(_up(top, 0.1), 0.0, 15, max_step_m=_P_SLOW_M)]
             + _panda_place(at, st.table_top_z + 0.17))
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw))
+  return _panda_cube_script(phases, scene, qpos, params.choice[0])
 
 
 @experts.register("push_cube", "single_arm")
@@ -119,7 +167,7 @@ def panda_push_cube(scene, task, params, p1_world, R_world, qpos):
   regions = [st.region_index(f"target_{side}") for side in tasks.SIDES]
   lo, hi = jnp.asarray(st.region_lo)[jnp.asarray(regions)], jnp.asarray(st.region_hi)[jnp.asarray(regions)]
   goal_y = 0.5 * (lo[params.choice[1], 1] + hi[params.choice[1], 1])
-  z = st.table_top_z + 0.015
+  z = st.table_top_z + 0.024  # p1 rides ~6 mm low while pushing: the pads then clear the table
   # Come down just behind the cube (its yawed footprint's half width along y, plus the fingers'
   # half width and 6 mm): layouts keep only 1 cm between objects, so farther back there may
   # be another object under the fingers.
@@ -160,47 +208,32 @@ def _rot_z(yaw):
   return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _square_yaw(yaw):
-  """A square object's yaw folded into [-pi/4, pi/4) (the hand turns the least)."""
-  return (yaw + jnp.pi / 4) % (jnp.pi / 2) - jnp.pi / 4
-
-
-# Points of the hand that sweep low around a grasped cube, in the hand frame relative to the
-# cube's centre (xy, m): the open thumb's tip, and the ring and little finger tips halfway
-# through the curl. A neighbouring object under one of them spoils the grasp.
-_H_SWEEP_XY = np.array([[-0.02, 0.041], [0.007, -0.064], [0.0, -0.08]])
-_H_PAD_RADIUS_M = 0.012
-
-
-def _box_distance_xy(p_xy, centre_xy, yaw, half_xy):
-  """Distance (m) from a point to a yawed rectangle in the plane (0 inside). ``p_xy (2,)``."""
-  c, s = jnp.cos(yaw), jnp.sin(yaw)
-  d = p_xy - centre_xy
-  local = jnp.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-  out = jnp.maximum(jnp.abs(local) - half_xy, 0.0)
-  return jnp.sqrt(jnp.sum(out * out) + 1e-12)  # eps: finite gradient inside
+# Where the hand's colliding pads come down around a grasped cube, in the hand frame relative
+# to the cube's centre (xy, m; from the model's FK): the open thumb's pad, which hangs beside
+# the cube's near corner, and the arcs of the middle, ring and little finger pads through the
+# curl (the index arc passes over the cube itself). A neighbouring object under one of them
+# spoils the grasp.
+_H_SWEEP_XY = np.array([[-0.033, 0.03], [-0.026, 0.036], [-0.039, 0.024],
+                        [0.045, -0.041], [0.02, -0.041], [-0.01, -0.041], [-0.037, -0.041],
+                        [0.035, -0.064], [0.01, -0.064], [-0.02, -0.062], [-0.043, -0.06],
+                        [0.01, -0.088], [-0.007, -0.086], [-0.03, -0.083], [-0.048, -0.079],
+                        [-0.037, -0.02]])
+_H_PAD_RADIUS_M = 0.0095
 
 
 def _cube_hand_yaw(scene, qpos, cube_index, cube_yaw):
-  """Hand yaw for grasping a square cube: of the three ways the hand can face it (the
-  cube's yaw folded into [-pi/4, pi/4), then +-90 deg), the one whose low sweeping points
-  (:data:`_H_SWEEP_XY`) stay farthest from the other objects; ties keep the least turn."""
-  st = scene.static
-  poses = st.object_poses(qpos)  # (O, 7)
-  pos = poses[cube_index]
-  yaws = jax.vmap(scripted._yaw_rad)(poses[:, 3:7])
-  half = jnp.asarray(st.obj_half)[:, :2]
-  others = jnp.arange(len(st.object_names)) != cube_index
-  base = _square_yaw(cube_yaw)
-  cands = base + jnp.array([0.0, np.pi / 2, -np.pi / 2])
+  """Hand yaw for grasping a square cube: of the four ways the hand can face it (the cube's
+  yaw folded into [-pi/4, pi/4), then +-90 and 180 deg), the one whose pads
+  (:data:`_H_SWEEP_XY`) stay clear of the other objects; among those the least turn (a
+  neighbour is harmless only in front of the fingers, so a close one decides)."""
+  pos = scene.static.object_poses(qpos)[cube_index, :3]
+  cands = geometry.wrap_angle(_square_yaw(cube_yaw) + jnp.array([0.0, np.pi / 2, -np.pi / 2, np.pi]))  # hinge range
 
   def clearance(hand_yaw):
-    pts = pos[:2, None] + _rot_z(hand_yaw)[:2, :2] @ jnp.asarray(_H_SWEEP_XY).T  # (2, 3)
-    d = jax.vmap(lambda p: jax.vmap(lambda c, y, h: _box_distance_xy(p, c, y, h))(poses[:, :2], yaws, half))(pts.T)
-    return jnp.min(jnp.where(others[None], d, jnp.inf))
+    pts = pos[:2, None] + _rot_z(hand_yaw)[:2, :2] @ jnp.asarray(_H_SWEEP_XY).T  # (2, N)
+    return _clearance_m(scene, qpos, cube_index, pts.T)
 
-  clear = jax.vmap(clearance)(cands)
-  score = jnp.minimum(clear, _H_PAD_RADIUS_M + 0.01) - jnp.array([0.0, 1e-3, 1e-3])  # enough room: least turn
+  score = jnp.minimum(jax.vmap(clearance)(cands), _H_PAD_RADIUS_M + 0.006) - jnp.array([0.0, 1e-3, 1e-3, 2e-3])
   return cands[jnp.argmax(score)]
 
 
@@ -212,7 +245,7 @@ def _hand_wrist_at(obj_pos, hand_yaw, offset=_H_GRASP_OFFSET):
 def _hand_pick(obj_pos, hand_yaw):
   hinge = jnp.stack([jnp.zeros(()), jnp.zeros(()), hand_yaw])
   w = _hand_wrist_at(obj_pos, hand_yaw)
-  return [Phase(_up(w, _H_ABOVE_M), 1.0, 25, hinge_rad=hinge),
+  return [Phase(_up(w, _H_ABOVE_M), 1.0, 32, hinge_rad=hinge),  # up to 3.1 rad of turn at 0.1 rad per step
           Phase(w, 1.0, 20, max_step_m=_H_SLOW_M, hinge_rad=hinge),
           Phase(w, 0.0, _H_CLOSE_STEPS, hinge_rad=hinge)], w, hinge
 
@@ -230,9 +263,15 @@ def hand_pick_cube(scene, task, params, p1_world, R_world, qpos):
 _H_HELD_OFFSET = np.array([0.072, 0.051, -0.043])
 
 
+# Opening the hand shoves the released cube this far (hand frame, m; measured over stack_cubes
+# rollouts, +-5 mm): the place aims that much short.
+_H_RELEASE_SHIFT = np.array([0.01, -0.005, 0.0])
+
+
 def _hand_place(obj_target, hand_yaw, hinge, carry_z_m):
-  """carry high, lower until the held object's centre is at ``obj_target``, open, retreat."""
-  w = _hand_wrist_at(obj_target, hand_yaw, _H_HELD_OFFSET)
+  """carry high, lower until the held object's centre is at ``obj_target`` (less the release
+  shift), open, retreat."""
+  w = _hand_wrist_at(obj_target, hand_yaw, _H_HELD_OFFSET + _H_RELEASE_SHIFT)
   return [Phase(w.at[2].set(carry_z_m), 0.0, 30, max_step_m=_H_SLOW_M, hinge_rad=hinge),
           Phase(w, 0.0, 20, max_step_m=0.008, hinge_rad=hinge),
           Phase(w, 1.0, _H_CLOSE_STEPS, hinge_rad=hinge),

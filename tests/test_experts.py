@@ -1,0 +1,172 @@
+"""Scripted experts: plan registry, rollouts that succeed, schema-valid episodes, human-hand labels."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ucag_jax import geometry
+from ucag_jax.data import experts
+from ucag_jax.data import schema
+from ucag_jax.sim import envs
+from ucag_jax.sim import scripted
+from ucag_jax.sim import tasks
+
+SEEDS = [0, 1, 2, 3]
+S = 16  # image side (px): small, the tests read geometry
+
+
+@pytest.fixture(scope="module")
+def panda_pick():
+  env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
+  expert = experts.Expert(env)
+  result = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert)
+  return env, expert, result
+
+
+@pytest.fixture(scope="module")
+def hand_pick():
+  env = envs.Env("human_hand", tasks.get_task("pick_cube"), backend="c", image_size=S)
+  expert = experts.Expert(env)
+  result = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert)
+  return env, expert, result
+
+
+# ---- registry ---------------------------------------------------------------------------------
+
+
+def test_every_single_arm_task_has_a_plan_for_panda_and_the_hand():
+  for emb in ("panda", "human_hand"):
+    for task in tasks.tasks_for(emb):
+      assert callable(experts.get_plan(task.name, emb))
+
+
+def test_unknown_task_or_family_gives_a_clear_error():
+  with pytest.raises(KeyError, match="no expert plan for task 'lift_tray' on 'panda'"):
+    experts.get_plan("lift_tray", "panda")
+  with pytest.raises(KeyError, match="unknown task 'fly_away'"):
+    experts.register("fly_away", "single_arm")
+  with pytest.raises(ValueError, match="unknown embodiment family 'octopus'"):
+    experts.register("pick_cube", "octopus")
+  with pytest.raises(KeyError, match="no expert plan"):
+    experts.Expert(envs.Env("panda", tasks.get_task("lift_tray"), backend="c", image_size=8))
+
+
+def test_registering_a_task_twice_raises():
+  with pytest.raises(ValueError, match="already registered"):
+    experts.register("pick_cube", "single_arm")(lambda *a: None)
+
+
+def test_script_from_phases_shapes_and_errors():
+  p = jnp.array([0.1, 0.2, 0.9])
+  script = experts.script_from_phases([experts.Phase(p, 1.0, 5, align=(True, False)),
+                                       experts.Phase(jnp.stack([p, p]), 0.0, 7, max_step_m=0.01)])
+  assert script.target_world.shape == (2, 2, 3) and script.gamma.shape == (2, 2)
+  np.testing.assert_array_equal(script.phase_end, [5, 12])
+  np.testing.assert_array_equal(script.align, [[True, False], [False, False]])
+  np.testing.assert_allclose(script.max_step_m, [scripted.DEFAULT_MAX_STEP_M, 0.01])
+  assert int(scripted.phase_at(script, jnp.asarray(4))) == 0 and int(scripted.phase_at(script, jnp.asarray(5))) == 1
+  with pytest.raises(ValueError, match="at least one phase"):
+    experts.script_from_phases([])
+  with pytest.raises(ValueError, match="target_world must have shape"):
+    experts.script_from_phases([experts.Phase(jnp.zeros(2), 1.0, 3)])
+
+
+# ---- rollouts and episodes -----------------------------------------------------------------------
+
+
+def test_panda_pick_succeeds_and_ends_after_settling(panda_pick):
+  env, expert, res = panda_pick
+  assert res.success.all(), res.success
+  assert (res.success_step > 0).all()
+  # Ended in the last phase, once success had held for the settle steps.
+  assert (res.n_steps >= res.success_step + expert.settle_steps - 1).all()
+  assert (res.n_frames <= res.frames["qpos"].shape[1]).all()
+
+
+def test_panda_episodes_validate_and_carry_commands(panda_pick):
+  env, expert, res = panda_pick
+  episodes, n_failed = experts.to_episodes(env, res, expert=expert)
+  assert n_failed == 0 and len(episodes) == len(SEEDS)
+  for ep, seed in zip(episodes, SEEDS):
+    schema.validate_episode(ep)
+    m = ep.meta
+    assert (m.embodiment, m.domain, m.task, m.seed, m.image_size) == ("panda", "single_arm", "pick_cube", seed, S)
+    assert m.camera_names == tuple(env.scene.cameras) and not m.camera_moves
+    params = jax.tree_util.tree_map(lambda x, s=SEEDS.index(seed): x[s], res.params)
+    assert m.instruction == env.task.instruction(params, 0)
+    assert set(m.paraphrases) | {m.instruction} == set(env.task.instructions(params))
+    np.testing.assert_array_equal(ep.command_mask, env.robot.command_mask)
+    assert ep.base_valid and ep.J_valid and ep.arm_valid.tolist() == [True, False]
+    # command[t] = the joint targets in force after step t (the last frame holds them).
+    ctrl80 = res.frames["ctrl_80"][SEEDS.index(seed), :ep.length]
+    np.testing.assert_allclose(ep.command[:-1], ctrl80[1:], atol=1e-6)
+    np.testing.assert_allclose(ep.command[-1], ctrl80[-1], atol=1e-6)
+    assert ep.rgb.shape == (ep.length, 2, S, S, 3) and ep.depth_m is not None
+    assert ep.gripper[0, 0] > 0.9 and ep.gripper[-1, 0] < 0.7  # opened at the start, closed on the cube
+
+
+def test_rollouts_are_deterministic_by_seed(panda_pick):
+  env, expert, res = panda_pick
+  # Same batch size as the fixture's run: nothing recompiles.
+  again = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert)
+  np.testing.assert_array_equal(again.n_frames, res.n_frames)
+  np.testing.assert_array_equal(again.success_step, res.success_step)
+  np.testing.assert_allclose(again.frames["qpos"], res.frames["qpos"], atol=1e-9)
+  other = experts.run(env, experts.seed_keys([7, 8, 9, 10]), record=False, expert=expert)
+  assert not np.allclose(np.asarray(other.params.object_qpos), np.asarray(res.params.object_qpos))
+
+
+def test_human_hand_episodes_have_no_commands_and_camera_frame_keypoints(hand_pick):
+  env, expert, res = hand_pick
+  assert res.success.all(), res.success
+  episodes, n_failed = experts.to_episodes(env, res, expert=expert)
+  assert n_failed == 0
+  for ep in episodes:
+    schema.validate_episode(ep)
+    assert ep.meta.domain == "human" and ep.meta.camera_moves
+    assert not ep.command_mask.any() and not ep.command.any() and not ep.proprio_mask.any()
+    assert not ep.base_valid and not ep.J_valid
+    assert ep.keypoints_cam.shape == (ep.length, 21, 3) and ep.keypoints_px.shape == (ep.length, 21, 2)
+    # keypoints_px is keypoints_cam through view 0's intrinsics ...
+    uv = jax.vmap(jax.vmap(geometry.project, in_axes=(None, 0)))(jnp.asarray(ep.K[:, 0]), jnp.asarray(ep.keypoints_cam))[0]
+    np.testing.assert_allclose(np.asarray(uv), ep.keypoints_px, atol=1e-3)
+    # ... and keypoints_cam is the world hand in view 0's (moving) camera frame: the wrist is p0.
+    T_cw = np.linalg.inv(ep.T_world_cam[:, 0].astype(np.float64))
+    p0_cam = np.einsum("tij,tj->ti", T_cw[:, :3, :3], ep.p0_world[:, 0]) + T_cw[:, :3, 3]
+    np.testing.assert_allclose(ep.keypoints_cam[:, 0], p0_cam, atol=1e-4)
+    assert np.all(ep.keypoints_cam[:, :, 2] > 0)  # in front of the egocentric camera
+  cam_path = np.asarray(res.frames["T_world_cam"][0, :, 0, :3, 3])
+  assert np.ptp(cam_path, axis=0).max() > 1e-3  # the egocentric camera moved
+
+
+def test_human_hand_rgb_only_variant(hand_pick):
+  env, expert, res = hand_pick
+  episodes, _ = experts.to_episodes(env, res, depth=False, expert=expert)
+  ep = schema.validate_episode(episodes[0])
+  assert ep.depth_m is None and ep.keypoints_cam is None and ep.keypoints_px is not None
+  assert not ep.channel_valid[..., 0].any() and ep.channel_valid[:, 0, 1:].all()
+  assert not ep.channel_valid[:, 1].any()  # one hand
+
+
+def test_to_episodes_needs_a_recorded_run(panda_pick):
+  env, expert, _ = panda_pick
+  res = experts.run(env, experts.seed_keys(SEEDS), record=False, expert=expert)
+  assert res.frames is None
+  with pytest.raises(ValueError, match="record=True"):
+    experts.to_episodes(env, res, expert=expert)
+
+
+def test_failed_episodes_are_counted_not_stored(panda_pick):
+  env, expert, res = panda_pick
+  forced = experts.ExpertRun(**{**res.__dict__, "success": np.array([True, False, True, False])})
+  episodes, n_failed = experts.to_episodes(env, forced, rgb=False, expert=expert)
+  assert n_failed == 2 and [e.meta.seed for e in episodes] == [SEEDS[0], SEEDS[2]]
+  assert episodes[0].rgb is None
+
+
+@pytest.mark.slow  # ~20 s: another scene compile; experiments/expert_success.py covers every task
+def test_panda_push_moves_the_cube_to_its_side():
+  env = envs.Env("panda", tasks.get_task("push_cube"), backend="c", image_size=8)
+  res = experts.run(env, experts.seed_keys([0, 1]), record=False)
+  assert res.success.all(), res.success
