@@ -43,11 +43,8 @@ import mujoco
 import numpy as np
 
 from ucag_jax import _pytree
-from ucag_jax import anchors as anchors_lib
 from ucag_jax import geometry
-from ucag_jax import kinematics
 from ucag_jax import layout
-from ucag_jax import translation
 from ucag_jax.data import schema
 from ucag_jax.sim import envs as envs_lib
 from ucag_jax.sim import perturb as perturb_lib
@@ -230,37 +227,19 @@ def observe_one(env, setup: EvalSetup, post, qpos, geom_xpos, geom_xmat, cam_xpo
   ``post``: ``None`` or a static ``(family, severity, background_ids)`` for the
   post-render families (``noise``, ``background``).
   """
-  robot = env.robot
-  state80 = anchors_lib.state_from_qpos(robot, qpos)
-  q = kinematics.q_from_qpos(robot.chain, qpos)
-  pos, R = kinematics.fk(robot.chain, q)
-  J = translation.anchor_jacobian(robot.chain, q, robot)
-  T_world_base = geometry.se3_from_rt(R[anchors_lib.SITE_BASE], pos[anchors_lib.SITE_BASE])
-  p0, p1 = pos[jnp.array([1, 4])], pos[jnp.array([2, 5])]
-  R_m, grip = R[jnp.array([3, 6])], anchors_lib.gripper_openness(robot, state80)
-  T_base_world = geometry.se3_inverse(T_world_base)
-  cams = jnp.asarray(env.camera_ids)
-  T_wc = jax.vmap(render.camera_pose)(cam_xpos[cams], cam_xmat[cams])
-  Ks = jax.vmap(lambda c: render.camera_intrinsics(env.render_model, c, env.image_size))(cams)
-  T_wc = T_wc.at[0].set(T_wc[0] @ setup.cam_delta.astype(T_wc.dtype))
-  Ks = Ks.at[0].set(setup.K0.astype(Ks.dtype))
-  rm = env.render_model.replace(geom_rgba=setup.geom_rgba)
-  cfg = env.render_config.replace(lights=setup.lights)
-  frames = jax.vmap(lambda T, K: render.render(rm, cfg, geom_xpos.astype(jnp.float32), geom_xmat.astype(jnp.float32),
-                                               T.astype(jnp.float32), K.astype(jnp.float32)))(T_wc, Ks)
-  rgb = frames.rgb
+  obs, geom_id = env.observe_one(qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat, view0_delta=setup.cam_delta,
+                                 K0=setup.K0, geom_rgba=setup.geom_rgba, lights=setup.lights)
   if post is not None:
     fam, sev, ids = post
+    rgb = obs.rgb
     if fam == "noise":
       rgb = jax.vmap(lambda im: perturb_lib.perturb_image(setup.post_key, im, sev))(rgb)
     elif fam == "background":
       k = jax.random.split(setup.post_key)[1]
       rgb = jax.vmap(lambda im, g: perturb_lib.pattern_background(k, im, g, jnp.asarray(ids, jnp.int32), sev))(
-          rgb, frames.geom_id)
-  return envs_lib.Obs(rgb=rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(env.camera_ids), bool),
-                      proprio=state80, proprio_mask=jnp.asarray(robot.command_mask),
-                      T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
-                      K=Ks, J=J, p0_world=p0, p1_world=p1, R_world=R_m, gripper=grip)
+          rgb, geom_id)
+    obs = obs.replace(rgb=rgb)
+  return obs
 
 
 def post_spec(env, perturbation) -> tuple | None:

@@ -384,6 +384,23 @@ class Env:
     return np.asarray(mpos, np.float64), np.asarray(mquat, np.float64)
 
   def _observe_from_poses(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat):
+    return self.observe_one(qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat)[0]
+
+  def observe_one(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat, *, view0_delta=None, K0=None,
+                  geom_rgba=None, lights=None) -> tuple[Obs, jax.Array]:
+    """One environment's :class:`Obs` from its poses (pure; vmap it), with optional overrides.
+
+    Args:
+      qpos: ``(nq,)``; geom_xpos ``(G, 3)``, geom_xmat ``(G, 3, 3)``; cam_xpos
+        ``(C, 3)``, cam_xmat ``(C, 3, 3)`` (after kinematics).
+      view0_delta: ``(4, 4)`` ``T_cam_newcam`` applied to view 0's pose (a
+        perturbed camera); K0: ``(3, 3)`` view 0's intrinsics instead of the model's.
+      geom_rgba: ``(G, 4)`` geom colours instead of the model's; lights: a
+        :class:`render.Lights` instead of the render config's.
+
+    Returns:
+      the :class:`Obs` and the views' geom-id images ``(K, S, S)`` int32.
+    """
     state80 = anchors_lib.state_from_qpos(self.robot, qpos)
     # Anchors from the full qpos (joints without a command slot — the human
     # hand's wrist and fingers — move them too).
@@ -402,13 +419,20 @@ class Env:
     cams = jnp.asarray(self.camera_ids)
     T_wc = jax.vmap(render.camera_pose)(cam_xpos[cams], cam_xmat[cams])
     Ks = jax.vmap(lambda c: render.camera_intrinsics(self.render_model, c, self.image_size))(cams)
-    frames = jax.vmap(lambda T, K: render.render(self.render_model, self.render_config,
+    if view0_delta is not None:
+      T_wc = T_wc.at[0].set(T_wc[0] @ jnp.asarray(view0_delta, T_wc.dtype))
+    if K0 is not None:
+      Ks = Ks.at[0].set(jnp.asarray(K0, Ks.dtype))
+    rm = self.render_model if geom_rgba is None else self.render_model.replace(geom_rgba=geom_rgba)
+    rcfg = self.render_config if lights is None else self.render_config.replace(lights=lights)
+    frames = jax.vmap(lambda T, K: render.render(rm, rcfg,
                                                  geom_xpos.astype(jnp.float32), geom_xmat.astype(jnp.float32),
                                                  T.astype(jnp.float32), K.astype(jnp.float32)))(T_wc, Ks)
-    return Obs(rgb=frames.rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(self.camera_ids), bool),
-               proprio=state80, proprio_mask=jnp.asarray(self.robot.command_mask),
-               T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
-               K=Ks, J=J, p0_world=p0, p1_world=p1, R_world=R_m, gripper=grip)
+    obs = Obs(rgb=frames.rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(self.camera_ids), bool),
+              proprio=state80, proprio_mask=jnp.asarray(self.robot.command_mask),
+              T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
+              K=Ks, J=J, p0_world=p0, p1_world=p1, R_world=R_m, gripper=grip)
+    return obs, frames.geom_id
 
   def observe(self, state: EnvState) -> Obs:
     """Batched observations of every environment (renders the K views)."""
