@@ -4,7 +4,11 @@ A *plan* turns one environment's start state into a :class:`~ucag_jax.sim.script
 (world-frame p1 targets and gripper openness per phase); the resolved-rate
 controller of :mod:`ucag_jax.sim.scripted` follows it (robots through
 ``ucag_jax.translate``, the human hand through its wrist slides, hinges and
-finger curl). Plans are registered per task and embodiment family:
+finger curl; a hand plan may target the wrist instead, ``Script.track_p0``).
+Plans are registered per task and embodiment family; the built-in ones live in
+:mod:`ucag_jax.data.plans_single_arm` (panda, human hand) and
+:mod:`ucag_jax.data.plans_bimanual` (bimanual, humanoid), imported on the first
+lookup:
 
 >>> @register("pick_cube", families=("single_arm",))
 ... def plan_pick_cube(scene, task, params, p1_world, R_world, qpos):

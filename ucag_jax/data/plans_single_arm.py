@@ -6,9 +6,21 @@ Registered with :func:`ucag_jax.data.experts.register`; each returns the
 the table top is at ``scene.static.table_top_z``.
 
 Panda: top-down pinch grasps with the gripper's closing axis lined up with
-the object (cubes: either face, mod 90 deg; the bread: across its short side),
-place = carry high, lower to just above the resting height, open, retreat;
-push = close the gripper, lower it beside the cube and sweep it sideways.
+the object (cubes: the pair of faces whose open fingers land clear of the
+neighbours; the bread: across its short side); place = carry high, lower to
+just above the resting height, open, retreat; push = fingers almost closed
+side by side across the push, lowered just behind the cube, sweep sideways.
+
+Human hand: the plans move the wrist (``Script.track_p0``) and its hinges; the
+fingers curl and open at a bounded rate. Cubes are caged palm down (finger
+tips hooked over the far side, the cube pulled back against the thumb), the
+hand turned to whichever of the four square-symmetric yaws keeps its pads off
+the neighbours; the loaf is taken across its length; place = carry, lower,
+open, retreat; push = a loose fist on its side, the back of the hand a flat
+paddle (for a left push the hand turns 180 deg about the vertical: a right
+hand cannot lead with its back to the left with the thumb up and the fingers
+forward). Offsets were found by scanning grasps in C MuJoCo (see the
+constants).
 """
 
 from __future__ import annotations
@@ -167,7 +179,7 @@ def panda_push_cube(scene, task, params, p1_world, R_world, qpos):
   regions = [st.region_index(f"target_{side}") for side in tasks.SIDES]
   lo, hi = jnp.asarray(st.region_lo)[jnp.asarray(regions)], jnp.asarray(st.region_hi)[jnp.asarray(regions)]
   goal_y = 0.5 * (lo[params.choice[1], 1] + hi[params.choice[1], 1])
-  z = st.table_top_z + 0.024  # p1 rides ~6 mm low while pushing: the pads then clear the table
+  z = st.table_top_z + 0.015
   # Come down just behind the cube (its yawed footprint's half width along y, plus the fingers'
   # half width and 6 mm): layouts keep only 1 cm between objects, so farther back there may
   # be another object under the fingers.
