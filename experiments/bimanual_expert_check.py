@@ -89,7 +89,8 @@ def main(argv=None) -> int:
       f.write("\n".join(header + [row(r) for r in results]) + "\n\n")
       for r in results:
         if r["failed"]:
-          f.write(f"- {r['embodiment']} / {r['task']}: failed seeds {r['failed']}\n")
+          shown = r["failed"] if len(r["failed"]) <= 20 else r["failed"][:20] + ["..."]
+          f.write(f"- {r['embodiment']} / {r['task']}: {len(r['failed'])} failed, seeds {shown}\n")
   return 0
 
 

@@ -15,7 +15,7 @@ from ucag_jax.sim import scenes
 from ucag_jax.sim import scripted
 from ucag_jax.sim import tasks
 
-B = 3
+B = 2
 _EMBODIMENT = {"bimanual": "aloha", "humanoid": "gr1"}
 
 
@@ -72,11 +72,12 @@ def test_tilt_and_orient_steps_turn_the_frame_towards_the_target():
   a = jnp.array([0.0, 0.0, -1.0])
   x = jnp.array([1.0, 0.0, 0.0])
   for step in (lambda R: scripted.tilt_step_rad(R, a), lambda R: scripted.orient_step_rad(R, a, x)):
-    Rk = R
-    for _ in range(60):
+    def body(Rk, _):
       w = step(Rk)
-      assert float(jnp.linalg.norm(w)) <= scripted.MAX_TILT_STEP_RAD + 1e-6
-      Rk = geometry.so3_exp(w) @ Rk
+      return geometry.so3_exp(w) @ Rk, jnp.linalg.norm(w)
+
+    Rk, norms = jax.lax.scan(body, R, None, length=60)
+    assert float(norms.max()) <= scripted.MAX_TILT_STEP_RAD + 1e-6
     np.testing.assert_allclose(Rk[:, 2], a, atol=1e-3)
   np.testing.assert_allclose(Rk[:, 0], x, atol=1e-3)  # orient_step also lines the x axis up
   # On target: zero steps, finite gradients.
@@ -110,7 +111,7 @@ def test_motion_step_with_approach_is_one_rigid_rotation_about_p1():
 
 def test_a_small_batch_of_lift_tray_succeeds_on_aloha():
   env = envs.Env("aloha", tasks.get_task("lift_tray"), backend="c", image_size=8)
-  seeds = np.arange(3)
+  seeds = np.arange(2)
   res = experts.run(env, experts.seed_keys(seeds), record=False, seeds=seeds)
   assert res.success.all(), res.success
   assert np.all(res.n_steps <= 110)

@@ -9,6 +9,23 @@ friction only.
 
 Signature of every plan (pure jnp in the arrays; ``jax.vmap`` over a batch):
 ``plan(scene, task, params, p1_world (2, 3), R_world (2, 3, 3), qpos (nq,)) -> Script``.
+:data:`PLANS` maps task names to plans, :data:`FAMILIES` to their embodiment
+families; importing the module registers them with
+:func:`ucag_jax.data.experts.register`.
+
+Bimanual (aloha and arx run the same plans): top-down grasps (the gripper
+turns from its horizontal home pose through ``Script.approach_world``, the
+closing axis lines up with the cube faces or across the tray handles):
+
+* ``handover_block``: left picks, holds the cube up near the middle by its x
+  faces; the right gripper, horizontal as at home, takes it by its y faces;
+  the left opens and backs off;
+* ``lift_tray``: both grippers on the handle walls, close, lift level;
+* ``place_cube_side_plate``: the arm on that side picks and places;
+* ``cubes_in_box``: each arm lowers the cube on its side into its half of the box.
+
+Humanoid (gr1): ``lift_object`` only, best effort (the hand cannot enclose
+the humanoid objects; see the section's comment).
 
 Shapes: P phases (static per task), O objects of the scene.
 """
@@ -68,16 +85,24 @@ class _Phases:
     self.max_steps.append(float(max_step_m))
     return self
 
-  def script(self, yaw_target_rad, yaw_period_rad, active=(True, True), orient: bool = False) -> scripted.Script:
-    """``yaw_target_rad (2,)``, ``yaw_period_rad (2,)``: see :class:`~ucag_jax.sim.scripted.Script`;
-    ``orient``: hold / turn to the full frame (approach and closing axis), else the approach only."""
+  def script(self, yaw_target_rad, yaw_period_rad, orient: str = "approach",
+             active=(True, True)) -> scripted.Script:
+    """The :class:`~ucag_jax.sim.scripted.Script` (``yaw_target_rad (2,)``, ``yaw_period_rad (2,)``: see there).
+
+    Args:
+      orient: ``"approach"``: the frames turn to / hold the phases' approach directions;
+        ``"full"``: approach and closing axis; ``"none"``: no orientation targets (Δp0 = Δp1).
+    """
+    if orient not in ("approach", "full", "none"):
+      raise ValueError(f"orient must be 'approach', 'full' or 'none', got {orient!r}")
     f32 = lambda x: jnp.asarray(x, jnp.float32)
+    rows = {k: f32(jnp.stack(v)) for k, v in self._rows.items()}
     return scripted.Script(
-        target_world=f32(jnp.stack(self._rows["target"])), gamma=f32(jnp.stack(self._rows["gamma"])),
-        phase_end=jnp.asarray(np.cumsum(self.steps), jnp.int32), active=jnp.asarray(active),
-        yaw_target_rad=f32(yaw_target_rad), align=jnp.stack(self.aligns),
-        yaw_period_rad=f32(yaw_period_rad), max_step_m=f32(self.max_steps), approach_world=f32(jnp.stack(self._rows["approach"])),
-        closing_world=f32(jnp.stack(self._rows["closing"])) if orient else None)
+        target_world=rows["target"], gamma=rows["gamma"], phase_end=jnp.asarray(np.cumsum(self.steps), jnp.int32),
+        active=jnp.asarray(active), yaw_target_rad=f32(yaw_target_rad), align=jnp.stack(self.aligns),
+        yaw_period_rad=f32(yaw_period_rad), max_step_m=f32(self.max_steps),
+        approach_world=None if orient == "none" else rows["approach"],
+        closing_world=rows["closing"] if orient == "full" else None)
 
 
 def _obj_pose(scene, qpos: jax.Array, names: Sequence[str], index=0) -> tuple[jax.Array, jax.Array]:
@@ -90,6 +115,11 @@ def _obj_pose(scene, qpos: jax.Array, names: Sequence[str], index=0) -> tuple[ja
 def _pick(choices: Sequence[jax.Array], index) -> jax.Array:
   """``choices[index]`` for a traced integer ``index`` (arrays of one shape)."""
   return jnp.stack(choices)[index]
+
+
+def _side_select(side, value, hold_left, hold_right):
+  """Per arm: ``value`` for the arm on ``side`` (0 left, traced), the ``hold_*`` value for the other."""
+  return jnp.where(side == 0, value, hold_left), jnp.where(side == 1, value, hold_right)
 
 
 _E_X = jnp.array([1.0, 0.0, 0.0])
@@ -118,7 +148,7 @@ def plan_handover_block(scene, task, params, p1_world, R_world, qpos) -> scripte
   mid = jnp.array([_BI_HANDOVER_X_M, _BI_MID_Y_M, _BI_HANDOVER_Z_M])
   take_r = mid + jnp.array([0.006, 0.0, 0.0])  # right jaws across the y faces, the left's on the x faces
   ph = _Phases(p1_world, R_world)
-  ph.add(25, left=grasp_l + _BI_ABOVE_M * _E_Z, right=take_r + jnp.array([0.14, 0.0, 0.0]), approach=(_DOWN, None))
+  ph.add(25, left=grasp_l + _BI_ABOVE_M * _E_Z, right=take_r + 0.14 * _E_X, approach=(_DOWN, None))
   ph.add(10, align=(True, False))
   ph.add(18, left=grasp_l, align=(True, False))
   ph.add(12, gamma=(0.0, None))
@@ -144,7 +174,7 @@ def _support_top_z(scene, qpos, support: str) -> jax.Array:
   return st.object_poses(qpos)[i, 2] + st.obj_support_z[i]
 
 
-_BI_GRASP_DZ_M = 0.005  # p1 above a cube's centre when closing (the pads clear the table)
+_BI_GRASP_DZ_M = 0.010  # p1 above a cube's centre when closing (the pads clear the table and plate rims)
 _BI_RELEASE_DZ_M = 0.006  # a placed cube's centre above its resting height when the jaws open
 
 
@@ -153,10 +183,10 @@ def plan_place_cube_side_plate(scene, task, params, p1_world, R_world, qpos) -> 
   plate; the other arm holds still."""
   cube, yaw = _obj_pose(scene, qpos, _BI_CUBES, params.choice[0])
   side = params.choice[1]
-  plate, plate_yaw = _obj_pose(scene, qpos, ("plate_left", "plate_right"), side)
+  plate, _ = _obj_pose(scene, qpos, ("plate_left", "plate_right"), side)
+  plate_top_z = plate[2] + scene.static.obj_support_z[scene.static.object_index("plate_left")]  # plates alike
   grasp = cube + _BI_GRASP_DZ_M * _E_Z
-  place = plate.at[2].set(_rest_z(scene, "cube_red", plate[2] + scene.static.obj_half[
-      scene.static.object_index("plate_left"), 2]) + _BI_GRASP_DZ_M + _BI_RELEASE_DZ_M)
+  place = plate.at[2].set(_rest_z(scene, "cube_red", plate_top_z) + _BI_GRASP_DZ_M + _BI_RELEASE_DZ_M)
   carry_z = _BI_CARRY_Z_M - 0.05
   worker = [grasp + _BI_ABOVE_M * _E_Z, grasp + _BI_ABOVE_M * _E_Z, grasp, grasp, grasp.at[2].set(carry_z),
             place.at[2].set(carry_z), place, place, place + 0.12 * _E_Z]
@@ -165,13 +195,15 @@ def plan_place_cube_side_plate(scene, task, params, p1_world, R_world, qpos) -> 
   aligns = [False, True, True, False, False, False, False, False, False]
   max_steps = [0.02, 0.02, 0.015, 0.02, 0.012, 0.012, 0.008, 0.02, 0.02]
   ph = _Phases(p1_world, R_world)
-  is_l, is_r = side == 0, side == 1
   for tgt, g, n, al, ms in zip(worker, gam, steps, aligns, max_steps):
-    ph.add(n, left=jnp.where(is_l, tgt, p1_world[0]), right=jnp.where(is_r, tgt, p1_world[1]),
-           gamma=(jnp.where(is_l, g, 1.0), jnp.where(is_r, g, 1.0)),
-           approach=(jnp.where(is_l, _DOWN, R_world[0, :, 2]), jnp.where(is_r, _DOWN, R_world[1, :, 2])),
-           align=(is_l & al, is_r & al), max_step_m=ms)
+    left, right = _side_select(side, tgt, p1_world[0], p1_world[1])
+    ph.add(n, left=left, right=right, gamma=_side_select(side, g, 1.0, 1.0),
+           approach=_side_select(side, _DOWN, R_world[0, :, 2], R_world[1, :, 2]),
+           align=_side_select(side, al, False, False), max_step_m=ms)
   return ph.script(yaw_target_rad=jnp.stack([yaw, yaw]), yaw_period_rad=jnp.full(2, np.pi / 2))
+
+
+_BI_HANDLE_OPEN = 0.7  # gripper openness above a tray handle (2.4 cm wall; aloha 2.6, arx 3.1 cm per jaw)
 
 
 def plan_lift_tray(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -186,7 +218,9 @@ def plan_lift_tray(scene, task, params, p1_world, R_world, qpos) -> scripted.Scr
   grasp = handles + 0.008 * _E_Z
   lift = grasp + 0.12 * _E_Z
   ph = _Phases(p1_world, R_world)
-  ph.add(25, left=grasp[0] + _BI_ABOVE_M * _E_Z, right=grasp[1] + _BI_ABOVE_M * _E_Z, approach=(_DOWN, _DOWN))
+  # Jaws opened part way only: a wide-open ARX pad would land on a cube beside the tray.
+  ph.add(25, left=grasp[0] + _BI_ABOVE_M * _E_Z, right=grasp[1] + _BI_ABOVE_M * _E_Z, approach=(_DOWN, _DOWN),
+         gamma=(_BI_HANDLE_OPEN, _BI_HANDLE_OPEN))
   ph.add(10, align=(True, True))
   ph.add(18, left=grasp[0], right=grasp[1], align=(True, True), max_step_m=0.015)
   ph.add(12, gamma=(0.0, 0.0))
@@ -229,16 +263,11 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 # The open thumb reaches at most ~5.8 cm off the palm plane, 1.5 cm behind p1, and the closed hand
 # encloses ~3.5 cm: less than the carton (5.6 cm square) or the bread (6.4 x 6 cm). One hand cannot
 # enclose them, two hands cannot meet round them where they lie, so the humanoid plans are best
-# effort (see experiments/results/expert_success_bimanual_cpu.md).
+# effort: only lift_object has a plan (see experiments/results/expert_success_bimanual_cpu.md).
 _HU_OBJECTS = ("bread", "carton")
 # p1 relative to the object's centre when closing: along the hand's palm normal (m), then world up.
 _HU_GRASP_PALM_M = 0.01
 _HU_GRASP_DZ_M = 0.02
-
-
-def _side_select(side, value, hold_left, hold_right):
-  """Per arm: ``value`` for the arm on ``side`` (0 left, traced), the ``hold_*`` for the other."""
-  return jnp.where(side == 0, value, hold_left), jnp.where(side == 1, value, hold_right)
 
 
 def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -252,9 +281,9 @@ def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.S
   for steps, tgt, g in ((25, at + 0.10 * _E_Z, 1.0), (20, at, 1.0), (20, at, 0.0), (30, at + 0.10 * _E_Z, 0.0),
                         (10, at + 0.10 * _E_Z, 0.0)):
     left, right = _side_select(side, tgt, p1_world[0], p1_world[1])
-    g_l, g_r = _side_select(side, g, 1.0, 1.0)
-    ph.add(steps, left=left, right=right, gamma=(g_l, g_r), max_step_m=0.012 if g == 0.0 else 0.02)
-  return ph.script(yaw_target_rad=jnp.zeros(2), yaw_period_rad=jnp.full(2, np.pi)).replace(approach_world=None)
+    ph.add(steps, left=left, right=right, gamma=_side_select(side, g, 1.0, 1.0),
+           max_step_m=0.012 if g == 0.0 else 0.02)
+  return ph.script(yaw_target_rad=jnp.zeros(2), yaw_period_rad=jnp.full(2, np.pi), orient="none")
 
 
 PLANS: dict[str, PlanFn] = {
