@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-DEFAULT_CKPT = "assets/checkpoints/reference"
+DEFAULT_CKPT = "assets/checkpoints/reference.npz"
 FALLBACK_CKPT = "runs/train/stage3"
 QUICK_MAX_STEPS = 100
 QUICK_EPISODES = 1
