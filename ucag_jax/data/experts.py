@@ -295,7 +295,8 @@ class ExpertRun:
     frames: None (``record=False``) or per-field arrays ``(B, T_max, ...)``:
       the :class:`~ucag_jax.sim.envs.Obs` fields, ``qpos (B, T_max, nq)``,
       ``ctrl_80 (B, T_max, 80)`` targets in force at each frame, ``mocap_pos``,
-      ``mocap_quat``; frames past ``n_frames`` repeat nothing meaningful.
+      ``mocap_quat``; frames from ``n_frames`` on were stepped after that
+      episode had ended (the batch runs in lockstep) and are not part of it.
   """
 
   embodiment: str

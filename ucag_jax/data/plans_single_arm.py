@@ -93,7 +93,8 @@ def _panda_pick(pos, grasp_dz_m=0.0):
   """above (aligning yaw), down, close: p1 at the object's centre + ``grasp_dz_m``."""
   at = _up(pos, grasp_dz_m)
   return [Phase(_up(at, _P_ABOVE_M), 1.0, 20, align=(True, False)),
-          Phase(at, 1.0, 18, align=(True, False), max_step_m=0.015),
+          Phase(_up(at, 0.03), 1.0, 10, align=(True, False), max_step_m=0.015),
+          Phase(at, 1.0, 12, align=(True, False), max_step_m=0.006),  # slow near the object: no shove
           Phase(at, 0.0, 12)]
 
 
@@ -110,19 +111,23 @@ def _yaws(yaw):
   return jnp.stack([yaw, yaw])
 
 
-def _panda_cube_script(phases, scene, qpos, cube_choice):
+def _panda_cube_script(phases, scene, qpos, cube_choice, R_world):
   """The script of a plan that grasps cube ``_CUBES[cube_choice]``: the gripper closes across
-  whichever pair of faces leaves its open fingers (4.6 cm either side of p1) farther from
-  the other objects (a finger landing on a neighbour shoves it away); ties: the first pair."""
+  whichever pair of faces leaves its open fingers (4.6 cm either side of p1) clear of the
+  other objects (a finger landing on a neighbour shoves it away); if both do, the pair that
+  needs the smaller turn of the gripper from ``R_world (2, 3, 3)`` (large turns near the
+  base push the wrist joints to their limits and tilt the gripper)."""
   i = _cube_index(scene, cube_choice)
   pose = scene.static.object_poses(qpos)[i]
   cands = _square_yaw(scripted._yaw_rad(pose[3:7])) + jnp.array([0.0, np.pi / 2])
+  now = geometry.safe_atan2(R_world[0, 1, 0], R_world[0, 0, 0])  # closing axis yaw
+  turn = jnp.abs((cands - now + np.pi / 2) % np.pi - np.pi / 2)  # mod pi: either finger may lead
 
   def clearance(yaw):
     axis = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
     return _clearance_m(scene, qpos, i, jnp.stack([pose[:2] + _P_FINGER_M * axis, pose[:2] - _P_FINGER_M * axis]))
 
-  score = jnp.minimum(jax.vmap(clearance)(cands), 0.02) - jnp.array([0.0, 1e-3])
+  score = jnp.minimum(jax.vmap(clearance)(cands), 0.02) - 1e-3 * turn
   yaw = cands[jnp.argmax(score)]
   return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw), yaw_period_rad=(np.pi, np.pi))
 
@@ -131,7 +136,7 @@ def _panda_cube_script(phases, scene, qpos, cube_choice):
 def panda_pick_cube(scene, task, params, p1_world, R_world, qpos):
   pos, _ = experts.chosen_object(scene, qpos, _CUBES, params.choice[0])
   phases = _panda_pick(pos) + [Phase(_up(pos, _P_LIFT_M), 0.0, 30, max_step_m=_P_SLOW_M)]
-  return _panda_cube_script(phases, scene, qpos, params.choice[0])
+  return _panda_cube_script(phases, scene, qpos, params.choice[0], R_world)
 
 
 @experts.register("pick_bread", "single_arm")
@@ -155,7 +160,7 @@ def panda_place_cube_on_plate(scene, task, params, p1_world, R_world, qpos):
   at = jnp.stack([plate[0], plate[1], _rest_z(scene, _CUBES[0], plate_top) + 0.008])
   phases = (_panda_pick(pos) + [Phase(_up(pos, 0.1), 0.0, 15, max_step_m=_P_SLOW_M)]
             + _panda_place(at, st.table_top_z + 0.15))
-  return _panda_cube_script(phases, scene, qpos, params.choice[0])
+  return _panda_cube_script(phases, scene, qpos, params.choice[0], R_world)
 
 
 @experts.register("stack_cubes", "single_arm")
@@ -167,7 +172,7 @@ def panda_stack_cubes(scene, task, params, p1_world, R_world, qpos):
   at = jnp.stack([bottom[0], bottom[1], _rest_z(scene, _CUBES[0], bottom_top) + 0.008])
   phases = (_panda_pick(top) + [Phase(_up(top, 0.1), 0.0, 15, max_step_m=_P_SLOW_M)]
             + _panda_place(at, st.table_top_z + 0.17))
-  return _panda_cube_script(phases, scene, qpos, params.choice[0])
+  return _panda_cube_script(phases, scene, qpos, params.choice[0], R_world)
 
 
 @experts.register("push_cube", "single_arm")
