@@ -279,15 +279,15 @@
         </body>
       </body>
     </frame>
-    <body name="bread" pos="0 0.12 0.78" quat="0.707107 0 0 0.707107">
+    <body name="bread" pos="0 0.12 0.795" quat="0.707107 0 0 0.707107">
       <joint name="bread" type="free"/>
-      <geom name="bread_geom0" size="0.07 0.032 0.018" pos="0 0 -0.012" type="box" contype="5" conaffinity="13" mass="0.0415265" material="bread_crust"/>
-      <geom name="bread_geom1" size="0.028 0.042" pos="0 0 0.002" quat="0.707107 0 0.707107 0" type="capsule" contype="5" conaffinity="13" mass="0.0384735" material="bread_top"/>
+      <geom name="bread_geom0" size="0.055 0.02 0.039" pos="0 0 -0.006" type="box" contype="5" conaffinity="13" mass="0.0648942" material="bread_crust"/>
+      <geom name="bread_geom1" size="0.016 0.039" pos="0 0 0.029" quat="0.707107 0 0.707107 0" type="capsule" contype="5" conaffinity="13" mass="0.0151058" material="bread_top"/>
     </body>
     <body name="carton" pos="0 -0.12 0.8">
       <joint name="carton" type="free"/>
-      <geom name="carton_geom0" size="0.028 0.028 0.05" type="box" contype="5" conaffinity="13" mass="0.12" material="carton"/>
-      <geom name="carton_vis1" size="0.0285 0.0285 0.012" pos="0 0 0.01" type="box" contype="0" conaffinity="0" density="0" material="carton_band"/>
+      <geom name="carton_geom0" size="0.02 0.02 0.05" type="box" contype="5" conaffinity="13" mass="0.12" material="carton"/>
+      <geom name="carton_vis1" size="0.0205 0.0205 0.012" pos="0 0 0.01" type="box" contype="0" conaffinity="0" density="0" material="carton_band"/>
     </body>
     <body name="tray" pos="0.145 0 0.77" quat="0.707107 0 0 0.707107">
       <joint name="tray" type="free"/>
@@ -372,6 +372,6 @@
   </custom>
 
   <keyframe>
-    <key name="home" qpos="0 0.35 0 0.4 -0.25 0 1.5 0 0 0 1.2 0 0 0 0 0 0 0 0 0 0 -0.4 0.25 0 -1.5 0 0 0 1.2 0 0 0 0 0 0 0 0 0 0 0 0.12 0.78 0.707107 0 0 0.707107 0 -0.12 0.8 1 0 0 0 0.145 0 0.77 0.707107 0 0 0.707107 0.14 0.245 0.755 1 0 0 0 0.14 -0.245 0.78 0.707107 0 0 0.707107" ctrl="0 0.35 0 0.4 -0.25 0 1.5 0 0 0 1.2 0 0 0 0 0 -0.4 0.25 0 -1.5 0 0 0 1.2 0 0 0 0 0"/>
+    <key name="home" qpos="0 0.35 0 0.4 -0.25 0 1.5 0 0 0 1.2 0 0 0 0 0 0 0 0 0 0 -0.4 0.25 0 -1.5 0 0 0 1.2 0 0 0 0 0 0 0 0 0 0 0 0.12 0.795 0.707107 0 0 0.707107 0 -0.12 0.8 1 0 0 0 0.145 0 0.77 0.707107 0 0 0.707107 0.14 0.245 0.755 1 0 0 0 0.14 -0.245 0.78 0.707107 0 0 0.707107" ctrl="0 0.35 0 0.4 -0.25 0 1.5 0 0 0 1.2 0 0 0 0 0 -0.4 0.25 0 -1.5 0 0 0 1.2 0 0 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -265,9 +265,9 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 # enclose them, two hands cannot meet round them where they lie, so the humanoid plans are best
 # effort: only lift_object has a plan (see experiments/results/expert_success_bimanual_cpu.md).
 _HU_OBJECTS = ("bread", "carton")
-# p1 relative to the object's centre when closing: along the hand's palm normal (m), then world up.
-_HU_GRASP_PALM_M = 0.01
-_HU_GRASP_DZ_M = 0.02
+# p1 relative to the object's centre when closing, per object (bread, carton): along the left and
+# the right hand's frame x (m), then world up (m). Tuned on seeds 0-40 (the hands are not mirror images).
+_HU_GRASP = np.array([[0.005, 0.005, 0.01], [0.005, -0.005, 0.01]], np.float32)
 
 
 def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -275,8 +275,9 @@ def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.S
   other hand holds still. Best effort: the object is wedged between thumb and fingers."""
   pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
   side = params.choice[1]
-  n_palm = _pick([R_world[0, :, 0], R_world[1, :, 0]], side)
-  at = pos + _HU_GRASP_PALM_M * n_palm + _HU_GRASP_DZ_M * _E_Z
+  off = jnp.asarray(_HU_GRASP)[params.choice[0]]
+  n_palm = _pick([off[0] * R_world[0, :, 0], off[1] * R_world[1, :, 0]], side)
+  at = pos + n_palm + off[2] * _E_Z
   ph = _Phases(p1_world, R_world)
   for steps, tgt, g in ((25, at + 0.10 * _E_Z, 1.0), (20, at, 1.0), (20, at, 0.0), (30, at + 0.10 * _E_Z, 0.0),
                         (10, at + 0.10 * _E_Z, 0.0)):

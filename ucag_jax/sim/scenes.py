@@ -200,20 +200,26 @@ def _plate(name: str, colour: str, half_xy: float = 0.065, half_z: float = 0.005
   return _ObjectSpec(info, tuple(geoms))
 
 
-def _bread(name: str = "bread", mass: float = 0.08) -> _ObjectSpec:
-  """A loaf: a flat-bottomed box with a capsule crust along x (no rolling)."""
-  hx, hy, hz = 0.07, 0.032, 0.03
+def _bread(name: str = "bread", mass: float = 0.08,
+           half: tuple[float, float, float] = (0.07, 0.032, 0.03)) -> _ObjectSpec:
+  """A loaf: a flat-bottomed box with a capsule crust along x (no rolling); ``half`` (3,) its
+  half extents (the crust radius is ``half[1] - 0.004``, the box up to 4 mm above its axis)."""
+  hx, hy, hz = half
+  r = hy - 0.004
+  box_hz = 0.5 * (2 * hz - r + 0.004)
   geoms = (
-      _Geom(_BOX, (hx, hy, 0.018), (0.0, 0.0, -0.012), material="bread_crust"),
-      _Geom(_CAPSULE, (0.028, hx - 0.028), (0.0, 0.0, hz - 0.028), (0.70710678, 0.0, 0.70710678, 0.0),
+      _Geom(_BOX, (hx, hy, box_hz), (0.0, 0.0, -hz + box_hz), material="bread_crust"),
+      _Geom(_CAPSULE, (r, hx - r), (0.0, 0.0, hz - r), (0.70710678, 0.0, 0.70710678, 0.0),
             material="bread_top"),
   )
   info = ObjectInfo(name, "bread", None, (hx, hy, hz), hz, (hx, hy), hz, mass)
   return _ObjectSpec(info, geoms)
 
 
-def _carton(name: str = "carton", mass: float = 0.12) -> _ObjectSpec:
-  hx, hy, hz = 0.028, 0.028, 0.05
+def _carton(name: str = "carton", mass: float = 0.12,
+            half: tuple[float, float, float] = (0.028, 0.028, 0.05)) -> _ObjectSpec:
+  """A milk carton: a box; ``half`` (3,) its half extents."""
+  hx, hy, hz = half
   geoms = (_Geom(_BOX, (hx, hy, hz), material="carton"),
            _Geom(_BOX, (hx + 0.0005, hy + 0.0005, 0.012), (0, 0, 0.01), role="visual", material="carton_band"))
   return _ObjectSpec(ObjectInfo(name, "carton", None, (hx, hy, hz), hz, (hx, hy), hz, mass), geoms)
@@ -270,6 +276,9 @@ class _Layout:
 
 
 _H = TABLE_TOP_Z
+# Humanoid objects sized for GR1's hand (thumb opens ~5.8 cm off the palm, closes round ~3.5-4.5 cm).
+_HU_CARTON_HALF = (0.02, 0.02, 0.05)
+_HU_BREAD_HALF = (0.055, 0.02, 0.045)
 _LAYOUTS = {
     "single_arm": _Layout(
         table_center=(0.0, 0.0), table_half=(0.65, 0.7),
@@ -301,7 +310,8 @@ _LAYOUTS = {
         front_eye=(0.0, -0.95, _H + 0.65), front_target=(0.0, 0.08, _H + 0.05)),
     "humanoid": _Layout(
         table_center=(0.1, 0.0), table_half=(0.3, 0.6),
-        objects=(_bread(), _carton(), _tray(half_xy=(0.1, 0.07)), _plate("plate", "white"), _open_box()),
+        objects=(_bread(half=_HU_BREAD_HALF), _carton(half=_HU_CARTON_HALF), _tray(half_xy=(0.1, 0.07)),
+                 _plate("plate", "white"), _open_box()),
         default_xy_yaw=((0.0, 0.12, np.pi / 2), (0.0, -0.12, 0.0), (0.145, 0.0, np.pi / 2),
                         (0.14, 0.245, 0.0), (0.14, -0.245, np.pi / 2)),
         # Reached by the hands at the home waist pitch (see _HOME); the head camera sees from

@@ -817,7 +817,7 @@ class CubesInBox(Task):
 
 _HU_OBJECTS = ("bread", "carton")
 _HU_WORDS = {"bread": "bread", "carton": "milk carton"}
-_BREAD_YAW = (np.pi / 2 - 0.2, np.pi / 2 + 0.2)  # long axis across the robot
+_BREAD_YAW = (-0.2, 0.2)  # long axis along x: the hands (palms facing +-y) close across it
 
 
 def _humanoid_layout(key, st, plate_side: jax.Array, obj0_side: jax.Array,
