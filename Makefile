@@ -38,7 +38,7 @@ CONFIG ?= tiny
 train: $(STAMP)
 	$(PY) -m ucag_jax.train --stage $(STAGE) --config $(CONFIG) $(ARGS)
 
-## eval-mjx: closed-loop evaluation on the suites (quick by default: 1 episode per item, 100 steps; FULL=1: 50 episodes)
+## eval-mjx: closed-loop evaluation on the suites (quick by default: 1 episode per item; FULL=1: 50 episodes)
 ## CKPT= (default assets/checkpoints/reference.npz, else runs/train/stage3) SUITE=all|NAME BACKEND=c|mjx MODE=learned|analytic|oracle
 SUITE   ?= all
 BACKEND ?=

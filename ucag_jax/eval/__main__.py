@@ -6,8 +6,7 @@
       [--episodes N] [--mode learned|analytic|oracle] [--k 5] [--max-steps N] [--videos 1] [--out DIR]
 
 Default (quick) size: :data:`suites.QUICK_EPISODES` episode(s) per item, the
-perturbation suite on its first task only, :data:`QUICK_MAX_STEPS` control
-steps — sized for a 2-core CPU in about 10 minutes over every suite. ``--full``:
+perturbation suite on its first task only, the task family's own step limit — sized for a 2-core CPU in about 10 minutes over every suite. ``--full``:
 :data:`suites.FULL_EPISODES` per item, every perturbed task, the task's full
 step limit. Writes ``runs/eval/<stamp>/report.md``, ``success.png``, mp4s.
 """
@@ -23,7 +22,7 @@ import numpy as np
 
 DEFAULT_CKPT = "assets/checkpoints/reference.npz"
 FALLBACK_CKPT = "runs/train/stage3"
-QUICK_MAX_STEPS = 100
+QUICK_MAX_STEPS = None  # the task family's own limit: the experts need up to 166 steps
 QUICK_EPISODES = 1
 
 
