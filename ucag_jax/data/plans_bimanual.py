@@ -266,8 +266,8 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 # effort: only lift_object has a plan (see experiments/results/expert_success_bimanual_cpu.md).
 _HU_OBJECTS = ("bread", "carton")
 # p1 relative to the object's centre when closing, per object (bread, carton): along the left and
-# the right hand's frame x (m), then world up (m). Tuned on seeds 0-40 (the hands are not mirror images).
-_HU_GRASP = np.array([[0.005, 0.005, 0.01], [0.005, -0.005, 0.01]], np.float32)
+# the right hand's frame x (m), then world up (m). Tuned on seeds 0-60 (the hands are not mirror images).
+_HU_GRASP = np.array([[0.005, 0.005, 0.01], [0.0, -0.005, 0.01]], np.float32)
 
 
 def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
