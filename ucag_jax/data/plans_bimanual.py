@@ -24,8 +24,8 @@ closing axis lines up with the cube faces or across the tray handles):
 * ``place_cube_side_plate``: the arm on that side picks and places;
 * ``cubes_in_box``: each arm lowers the cube on its side into its half of the box.
 
-Humanoid (gr1): ``lift_object`` only, best effort (the hand cannot enclose
-the humanoid objects; see the section's comment).
+Humanoid (gr1): ``lift_object`` only (carton 98 %, bread ~50 % over 200 seeds;
+see the section's comment).
 
 Shapes: P phases (static per task), O objects of the scene.
 """
@@ -261,9 +261,9 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 # GR1's hands point forward with the palms facing each other (left palm -y, right palm +y); each
 # reaches (with that orientation) only to about y = 0 in front of the table (shoulder roll limits).
 # The open thumb reaches at most ~5.8 cm off the palm plane, 1.5 cm behind p1, and the closed hand
-# encloses ~3.5 cm: less than the carton (5.6 cm square) or the bread (6.4 x 6 cm). One hand cannot
-# enclose them, two hands cannot meet round them where they lie, so the humanoid plans are best
-# effort: only lift_object has a plan (see experiments/results/expert_success_bimanual_cpu.md).
+# encloses ~3.5 cm; the humanoid scene's carton (4 cm square) and bread (4 cm wide, long axis along
+# x) are sized for it. Two hands cannot meet round an object where it lies, nor carry it to the far
+# side: only lift_object has a plan (see experiments/results/expert_success_bimanual_cpu.md).
 _HU_OBJECTS = ("bread", "carton")
 # p1 relative to the object's centre when closing, per object (bread, carton): along the left and
 # the right hand's frame x (m), then world up (m). Tuned on seeds 0-60 (the hands are not mirror images).
@@ -272,7 +272,7 @@ _HU_GRASP = np.array([[0.005, 0.005, 0.01], [0.0, -0.005, 0.01]], np.float32)
 
 def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
   """The hand on the object's side (``choice[1]``): above it, down beside it, close, lift; the
-  other hand holds still. Best effort: the object is wedged between thumb and fingers."""
+  other hand holds still."""
   pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
   side = params.choice[1]
   off = jnp.asarray(_HU_GRASP)[params.choice[0]]
