@@ -281,8 +281,8 @@
     </frame>
     <body name="bread" pos="0 0.12 0.795" quat="0.707107 0 0 0.707107">
       <joint name="bread" type="free"/>
-      <geom name="bread_geom0" size="0.055 0.02 0.039" pos="0 0 -0.006" type="box" contype="5" conaffinity="13" mass="0.0648942" material="bread_crust"/>
-      <geom name="bread_geom1" size="0.016 0.039" pos="0 0 0.029" quat="0.707107 0 0.707107 0" type="capsule" contype="5" conaffinity="13" mass="0.0151058" material="bread_top"/>
+      <geom name="bread_geom0" size="0.055 0.02 0.039" pos="0 0 -0.006" type="box" contype="5" conaffinity="13" mass="0.121677" material="bread_crust"/>
+      <geom name="bread_geom1" size="0.016 0.039" pos="0 0 0.029" quat="0.707107 0 0.707107 0" type="capsule" contype="5" conaffinity="13" mass="0.0283234" material="bread_top"/>
     </body>
     <body name="carton" pos="0 -0.12 0.8">
       <joint name="carton" type="free"/>

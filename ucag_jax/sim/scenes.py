@@ -310,7 +310,7 @@ _LAYOUTS = {
         front_eye=(0.0, -0.95, _H + 0.65), front_target=(0.0, 0.08, _H + 0.05)),
     "humanoid": _Layout(
         table_center=(0.1, 0.0), table_half=(0.3, 0.6),
-        objects=(_bread(half=_HU_BREAD_HALF), _carton(half=_HU_CARTON_HALF), _tray(half_xy=(0.1, 0.07)),
+        objects=(_bread(mass=0.15, half=_HU_BREAD_HALF), _carton(half=_HU_CARTON_HALF), _tray(half_xy=(0.1, 0.07)),
                  _plate("plate", "white"), _open_box()),
         default_xy_yaw=((0.0, 0.12, np.pi / 2), (0.0, -0.12, 0.0), (0.145, 0.0, np.pi / 2),
                         (0.14, 0.245, 0.0), (0.14, -0.245, np.pi / 2)),
