@@ -24,7 +24,7 @@ closing axis lines up with the cube faces or across the tray handles):
 * ``place_cube_side_plate``: the arm on that side picks and places;
 * ``cubes_in_box``: each arm lowers the cube on its side into its half of the box.
 
-Humanoid (gr1): ``lift_object`` only (carton 98 %, bread ~50 % over 200 seeds;
+Humanoid (gr1): ``lift_object`` only (carton 98 %, bread 80 % over 200 seeds;
 see the section's comment).
 
 Shapes: P phases (static per task), O objects of the scene.
