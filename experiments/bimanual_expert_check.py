@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
+import sys
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
@@ -31,27 +31,15 @@ if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
 import numpy as np  # noqa: E402
 
 from ucag_jax import embodiments  # noqa: E402
-from ucag_jax.data import experts  # noqa: E402
 from ucag_jax.data import plans_bimanual  # noqa: E402
-from ucag_jax.sim import envs  # noqa: E402
-from ucag_jax.sim import tasks  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import expert_success  # noqa: E402  (the shared rate(): one runner for every family)
 
 
 def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_size: int = 8) -> dict:
   """Roll the expert of ``task_name`` on every seed (C backend); counts, rate, mean steps, failed seeds."""
-  env = envs.Env(embodiment, tasks.get_task(task_name), backend="c", image_size=image_size)
-  expert = experts.Expert(env)
-  ok, steps = [], []
-  t0 = time.time()
-  for i in range(0, len(seeds), batch):
-    s = seeds[i:i + batch]
-    res = experts.run(env, experts.seed_keys(s), record=False, seeds=s, expert=expert)
-    ok.append(res.success)
-    steps.append(res.n_steps)
-  ok, steps = np.concatenate(ok), np.concatenate(steps)
-  return dict(embodiment=embodiment, task=task_name, episodes=len(seeds), successes=int(ok.sum()),
-              rate=float(ok.mean()), mean_steps=float(steps[ok].mean()) if ok.any() else float("nan"),
-              failed=seeds[~ok].tolist(), wall_s=time.time() - t0)
+  return expert_success.rate(embodiment, task_name, seeds, batch, image_size, backend="c")
 
 
 def row(r: dict) -> str:
