@@ -188,3 +188,39 @@ def test_view_augmentation_labels_land_on_the_gripper(mixture):
         assert set(ids[near].tolist()) & grip_ids, f"frame {t}: no wrist/hand geom within 1.5 px of p0"
         checked += 1
   assert checked >= 6
+
+
+_DEVICE_BATCH_SCRIPT = r"""
+import sys, dataclasses
+import numpy as np, jax
+sys.path.insert(0, "tests")
+from _episodes import make_episode
+from ucag_jax.data import loader
+assert jax.device_count() == 4, jax.devices()
+cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=16, colour_jitter=0.0, min_length=4)
+ld = loader.Loader(loader.index_episodes([make_episode(T=12, K=2, S=16)], cfg), cfg, seed=1)
+host, dev = ld.batch(3), ld.device_batch(3)
+for f in dataclasses.fields(host):
+  x = getattr(dev, f.name)
+  assert len(x.sharding.device_set) == 4, f.name
+  np.testing.assert_array_equal(np.asarray(x), getattr(host, f.name), err_msg=f.name)
+try:
+  loader.Loader(ld.index, dataclasses.replace(cfg, batch_size=6), seed=1).device_batch(0)
+except ValueError as e:
+  assert "divisible" in str(e)
+else:
+  raise AssertionError("batch 6 over 4 devices must fail")
+print("ok")
+"""
+
+
+def test_device_batch_is_sharded_over_devices():
+  """On 4 forced host devices the batch axis is split over all of them, values unchanged."""
+  import os
+  import subprocess
+  import sys
+  env = dict(os.environ, JAX_PLATFORMS="cpu",
+             XLA_FLAGS="--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false")
+  out = subprocess.run([sys.executable, "-c", _DEVICE_BATCH_SCRIPT], env=env, capture_output=True, text=True,
+                       timeout=300, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
