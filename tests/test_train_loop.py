@@ -282,6 +282,17 @@ def test_resume_reproduces_uninterrupted_losses(tmp_path):
   assert [s for s, _ in ckpt.all_checkpoints(second.run_dir)] == [3, 6]
 
 
+def test_time_limit_stops_with_a_checkpoint_and_resumes_exactly(tmp_path):
+  full = _fit(tmp_path, "full", 6)
+  cut = _fit(tmp_path, "cut", 6, time_limit_s=1e-9)  # the limit passes during the first step
+  assert cut.stopped_early and cut.step == 1 and os.path.basename(cut.checkpoint) == "step_00000001.npz"
+  rest = _fit(tmp_path, "cut", 6)
+  assert not rest.stopped_early and rest.step == 6
+  assert cut.history["loss"] + rest.history["loss"] == full.history["loss"]
+  with pytest.raises(ValueError, match="time_limit_s"):
+    loop.FitConfig(time_limit_s=-1.0)
+
+
 # ----------------------------------------------------------------------------- sharding
 
 _MULTI_DEVICE = textwrap.dedent("""

@@ -37,6 +37,9 @@ def main(argv=None) -> int:
   try:
     path = stages.run_stage(cfg, fresh=args.fresh, progress=not args.no_progress,
                             tensorboard=not args.no_tensorboard)
+  except loop.TimeLimitReached as e:
+    print(f"[train] {e}", file=sys.stderr)
+    return 3
   except (FileNotFoundError, checkpoint.CheckpointError, loop.DivergenceError) as e:
     print(f"[train] error: {e}", file=sys.stderr)
     return 1

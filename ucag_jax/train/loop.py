@@ -46,6 +46,10 @@ from ucag_jax.train import sharding as shard_lib
 LossFn = Callable[[Any, Any, jax.Array], tuple[jax.Array, Mapping[str, jax.Array]]]
 
 
+class TimeLimitReached(RuntimeError):
+  """A stage stopped at ``time_limit_s`` before a later stage could start (resume by rerunning)."""
+
+
 class DivergenceError(RuntimeError):
   """Training stopped: loss or gradients were non-finite for too many consecutive steps."""
 
@@ -162,6 +166,9 @@ class FitConfig:
     resume: continue from the newest checkpoint in the run directory.
     progress: show a progress bar.
     tensorboard: write TensorBoard events (if tensorboardX is installed).
+    time_limit_s: after this many seconds of this call, write a checkpoint and
+      return early (``FitResult.stopped_early``); 0: no limit. Calling again
+      resumes exactly.
   """
 
   name: str = "run"
@@ -174,8 +181,11 @@ class FitConfig:
   resume: bool = True
   progress: bool = True
   tensorboard: bool = True
+  time_limit_s: float = 0.0
 
   def __post_init__(self):
+    if self.time_limit_s < 0:
+      raise ValueError(f"FitConfig: time_limit_s must be >= 0 (0: no limit), got {self.time_limit_s}")
     if self.steps < 0 or self.log_every < 1 or self.ckpt_every < 0 or self.keep < 1 or self.max_bad_steps < 1:
       raise ValueError(f"FitConfig: need steps >= 0, log_every >= 1, ckpt_every >= 0, keep >= 1, "
                        f"max_bad_steps >= 1; got {self}")
@@ -195,6 +205,7 @@ class FitResult:
     checkpoint: path of the last checkpoint written (or restored, if nothing ran).
     run_dir: where the logs are.
     skipped_total: non-finite steps skipped over the whole run (resumes included).
+    stopped_early: the time limit ended this call before ``steps``.
   """
 
   state: TrainState
@@ -202,6 +213,12 @@ class FitResult:
   checkpoint: Optional[str]
   run_dir: str
   skipped_total: int
+  stopped_early: bool = False
+
+  @property
+  def step(self) -> int:
+    """The state's step (steps done over the whole run)."""
+    return int(shard_lib.to_host(self.state.step))
 
 
 class _Progress:
@@ -422,6 +439,8 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
       window.clear()
       t_window, n_window = time.time(), 0
 
+  t_start = time.time()
+  stopped_early = False
   try:
     for i in range(start, cfg.steps):
       batch = loader.batch(i)
@@ -435,6 +454,11 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
         consume(*pending)
         pending = None
         last_ckpt = save(state)
+      if cfg.time_limit_s and done < cfg.steps and time.time() - t_start >= cfg.time_limit_s:
+        stopped_early = True
+        print(f"[train] {cfg.name}: time limit {cfg.time_limit_s:g} s reached after step {done} of "
+              f"{cfg.steps}; saving a checkpoint to resume from", file=sys.stderr)
+        break
     if pending is not None:
       consume(*pending)
       pending = None
@@ -442,7 +466,7 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
   finally:
     progress.close()
     logger.close()
-  return FitResult(state, history, last_ckpt, run_dir, skipped_total)
+  return FitResult(state, history, last_ckpt, run_dir, skipped_total, stopped_early)
 
 
 def read_log(run_dir: str) -> dict[str, np.ndarray]:

@@ -83,6 +83,11 @@ class TrainConfig:
     lambda_cmd, aux_weight: loss weights (``losses.stage_loss``).
     seed: data order and init.
     log_every, ckpt_every, keep: logging / checkpointing (``loop.FitConfig``).
+    data_workers: loader processes building batches ahead
+      (:class:`ucag_jax.data.prefetch.ParallelLoader`; 0: in-process). Same
+      batches either way, so it is not part of the run's identity.
+    time_limit_s: stop after this many seconds of training with a checkpoint
+      (0: no limit); the same command resumes the run exactly.
     run_root: stage directories go under it.
     data_root: episode store (the default one is generated if missing).
     policy: PolicyConfig overrides, ``((field, value), ...)``.
@@ -105,6 +110,8 @@ class TrainConfig:
   log_every: int = 10
   ckpt_every: int = 200
   keep: int = 3
+  data_workers: int = 0
+  time_limit_s: float = 0.0
   run_root: str = "runs/train"
   data_root: str = DEFAULT_DATA_ROOT
   policy: tuple = ()
@@ -299,7 +306,7 @@ def _initial_params(cfg: TrainConfig, pcfg):
         f"the one under {prev.run_dir} is unfinished")
     _say(f"stage {cfg.stage} starts from stage {prev.stage}'s checkpoint; {why}, so training stage "
          f"{prev.stage} first")
-    path = run_stage(prev, as_dependency=True)
+    path = run_stage(prev, as_dependency=True)  # raises loop.TimeLimitReached if it stops early
   _check_policy_matches(path, cfg, prev.stage)
   ck = ckpt_lib.restore(path, target_like={"params": params},
                         hint=f"run `make train STAGE={prev.stage}` first")
@@ -355,19 +362,32 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   root = ensure_data(c)
   from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
   from ucag_jax.train import losses  # noqa: PLC0415
-  loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed)
+  if c.data_workers > 0:
+    from ucag_jax.data import prefetch  # noqa: PLC0415
+    loader = prefetch.ParallelLoader(root, c.loader_config(), seed=c.seed, workers=c.data_workers)
+  else:
+    loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed)
   groups = losses.STAGE_TRAINS[c.stage]
   ocfg = c.optim_config()
   fcfg = loop.FitConfig(name=f"stage{c.stage}", steps=c.steps, run_root=c.run_root, log_every=c.log_every,
-                        ckpt_every=c.ckpt_every, keep=c.keep, progress=progress, tensorboard=tensorboard)
+                        ckpt_every=c.ckpt_every, keep=c.keep, progress=progress, tensorboard=tensorboard,
+                        time_limit_s=c.time_limit_s)
   n_dev = jax.device_count()
   _say(f"stage {c.stage} ({c.config}): trains {', '.join(groups)} for {c.steps} steps, batch "
        f"{c.batch_size} over {n_dev} device(s), lr backbone {c.lr_backbone:g} / action {c.lr_action:g}, "
        f"warmup {c.warmup_steps}; {loader.n_episodes} episodes from {root}")
   config = {"train": dataclasses.asdict(c), "policy": dataclasses.asdict(pcfg), "parent": parent}
-  res = loop.fit(_loss_fn(c, pcfg), params, ocfg.create(params, groups), loader, fcfg,
-                 key=jax.random.PRNGKey(c.seed + 1), trainable=optim.trainable_mask(params, groups),
-                 lr_schedules=ocfg.schedules(), config=config)
+  try:
+    res = loop.fit(_loss_fn(c, pcfg), params, ocfg.create(params, groups), loader, fcfg,
+                   key=jax.random.PRNGKey(c.seed + 1), trainable=optim.trainable_mask(params, groups),
+                   lr_schedules=ocfg.schedules(), config=config)
+  finally:
+    if hasattr(loader, "close"):
+      loader.close()
+  if res.stopped_early:
+    raise loop.TimeLimitReached(f"stage {c.stage}: time limit of {c.time_limit_s:g} s reached at step "
+                                f"{res.step} of {c.steps}; checkpoint {res.checkpoint}. Run the same "
+                                "command again to resume it.")
   plot = plot_loss(run_dir)
   last = res.history.get("loss", [float("nan")])
   _say(f"stage {c.stage} done: checkpoint {res.checkpoint} (last loss {last[-1] if last else float('nan'):.4g}, "

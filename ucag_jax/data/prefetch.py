@@ -1,0 +1,120 @@
+"""Batches computed ahead in worker processes: the same ``Loader.batch(step)``, faster.
+
+:class:`~ucag_jax.data.loader.Loader` builds a batch on the host (HDF5 reads,
+resizing, colour jitter, window assembly) in one Python thread; on a GPU that
+is the bottleneck long before the model is. :class:`ParallelLoader` keeps
+``ahead`` future steps in flight over ``workers`` processes, each holding its
+own ``Loader`` over the same store with the same config and seed. Since
+``Loader.batch(step)`` is a pure function of ``(seed, step)``, the batches and
+their order are exactly those of the single-process loader: training with or
+without workers gives the same run, and resume stays exact.
+
+Workers are started with ``spawn`` (never ``fork``: the parent holds JAX's
+runtime threads) and pinned to JAX's CPU platform, so they take no GPU memory.
+
+::
+
+  ld = ParallelLoader("runs/data/default", LoaderConfig(batch_size=128), seed=0, workers=12)
+  b = ld.batch(0)      # == Loader(...).batch(0)
+  ld.close()
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+from typing import Sequence
+
+from ucag_jax.data import loader as loader_lib
+from ucag_jax.data import schema
+
+_WORKER_LOADER: loader_lib.Loader | None = None
+
+
+def _init_worker(root, cfg: loader_lib.LoaderConfig, seed: int) -> None:
+  """Process initialiser: JAX on the CPU only, then this worker's own loader."""
+  global _WORKER_LOADER
+  os.environ["JAX_PLATFORMS"] = "cpu"
+  os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+  import jax  # noqa: PLC0415
+
+  jax.config.update("jax_platforms", "cpu")
+  _WORKER_LOADER = loader_lib.Loader(root, cfg, seed=seed)
+
+
+def _batch_in_worker(step: int) -> schema.Batch:
+  assert _WORKER_LOADER is not None, "worker not initialised"
+  return _WORKER_LOADER.batch(step)
+
+
+class ParallelLoader:
+  """``Loader`` with ``batch(step)`` computed ahead in ``workers`` processes.
+
+  Args:
+    root: a store root (or roots), as for :class:`~ucag_jax.data.loader.Loader`.
+    cfg: the :class:`~ucag_jax.data.loader.LoaderConfig`.
+    seed: as for ``Loader``.
+    workers: processes (>= 1).
+    ahead: steps kept in flight (default ``2 * workers``).
+
+  Attributes:
+    local: an in-process ``Loader`` over the same data (index, statistics,
+      ``n_episodes``; also serves any step asked for out of order).
+  """
+
+  def __init__(self, root: str | Sequence[str], cfg: loader_lib.LoaderConfig | None = None, seed: int = 0,
+               workers: int = 4, ahead: int | None = None):
+    if workers < 1:
+      raise ValueError(f"ParallelLoader needs workers >= 1, got {workers} (use Loader for none)")
+    self.local = loader_lib.Loader(root, cfg, seed=seed)  # validates the data before any worker starts
+    self.cfg, self.seed, self.workers = self.local.cfg, self.local.seed, int(workers)
+    self.ahead = int(ahead) if ahead is not None else 2 * self.workers
+    self._pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker, initargs=(root, self.cfg, self.seed))
+    self._futures: dict[int, concurrent.futures.Future] = {}
+    self._next = None  # the step expected next (sequential access is prefetched)
+
+  # the Loader's read-only surface, from the in-process copy
+  @property
+  def index(self):
+    return self.local.index
+
+  @property
+  def n_episodes(self) -> int:
+    return self.local.n_episodes
+
+  @property
+  def stats(self) -> dict:
+    return {**self.local.stats, "workers": self.workers}
+
+  def batch(self, step: int) -> schema.Batch:
+    """The batch of ``step`` (identical to ``Loader.batch(step)``); schedules the next ``ahead`` steps."""
+    step = int(step)
+    if self._next is not None and step != self._next:  # random access: drop what was scheduled
+      for f in self._futures.values():
+        f.cancel()
+      self._futures.clear()
+    for s in range(step, step + self.ahead):
+      if s not in self._futures:
+        self._futures[s] = self._pool.submit(_batch_in_worker, s)
+    self._next = step + 1
+    try:
+      return self._futures.pop(step).result()
+    except concurrent.futures.process.BrokenProcessPool as e:
+      raise RuntimeError(f"a loader worker died while building the batch of step {step} (out of memory? "
+                         "see the worker's traceback above); retry with fewer workers (data_workers=)") from e
+
+  def close(self) -> None:
+    """Stop the workers (pending batches are dropped)."""
+    for f in self._futures.values():
+      f.cancel()
+    self._futures.clear()
+    self._pool.shutdown(wait=True, cancel_futures=True)
+
+  def __enter__(self):
+    return self
+
+  def __exit__(self, *exc):
+    self.close()
