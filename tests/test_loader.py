@@ -224,3 +224,33 @@ def test_device_batch_is_sharded_over_devices():
   out = subprocess.run([sys.executable, "-c", _DEVICE_BATCH_SCRIPT], env=env, capture_output=True, text=True,
                        timeout=300, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
   assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
+def test_parallel_loader_gives_the_same_batches(mixture):
+  """Worker processes build exactly ``Loader.batch(step)``, in order and out of order."""
+  from ucag_jax.data import prefetch
+  root, _ = mixture
+  cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=S)
+  ref = loader.Loader(str(root), cfg, seed=5)
+  with prefetch.ParallelLoader(str(root), cfg, seed=5, workers=2, ahead=3) as par:
+    assert par.n_episodes == ref.n_episodes and par.stats["workers"] == 2
+    for step in (0, 1, 2, 7, 3):  # 7 then 3: random access drops what was scheduled
+      got, want = par.batch(step), ref.batch(step)
+      for f in dataclasses.fields(want):
+        np.testing.assert_array_equal(getattr(got, f.name), getattr(want, f.name), err_msg=f"{f.name} @ {step}")
+  with pytest.raises(ValueError, match="workers >= 1"):
+    prefetch.ParallelLoader(str(root), cfg, workers=0)
+
+
+def test_generator_parts_cover_every_shard_once(mixture):
+  jobs = generate.plan_jobs(("panda", "human_hand", "aloha"), 5, 2)
+  for n in (1, 3, 7, len(jobs) + 2):
+    parts = [generate.part_of(jobs, i, n) for i in range(n)]
+    assert sum(parts, []) == jobs and max(map(len, parts)) - min(map(len, parts)) <= 1
+  with pytest.raises(ValueError, match="0 <= i < n"):
+    generate.part_of(jobs, 3, 3)
+  root, stats = mixture  # --report reads the same statistics back from disk
+  got, missing = generate.on_disk(root, ("panda", "human_hand"), 2, 2, tasks=("pick_cube",))
+  assert got == stats and missing == []
+  got, missing = generate.on_disk(root, ("panda",), 4, 2, tasks=("pick_cube",))
+  assert missing == ["panda__pick_cube__001.h5"]

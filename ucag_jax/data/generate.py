@@ -14,6 +14,11 @@ statistics are read back from ``stats/<shard>.json``. At the end it prints the
 per-task expert success and the hours of demonstration per embodiment (the
 paper's Table 1).
 
+``--part I/N`` makes the I-th of N contiguous blocks of the shards, so N
+processes (each pinned to a few cores) fill one store together (the index is
+written under a lock); ``--report`` prints the tables of what is on disk
+without generating anything.
+
 ``--scale`` multiplies the episode counts (the default makes what this 2-core
 CPU generates in about 10 minutes; use e.g. ``--scale 20`` on a GPU machine
 with ``--backend mjx``).
@@ -84,6 +89,13 @@ def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Jo
   return jobs
 
 
+def part_of(jobs: list, i: int, n: int) -> list:
+  """The i-th of n contiguous blocks of ``jobs`` (sizes differ by at most one; together: every job once)."""
+  if not 0 <= i < n:
+    raise ValueError(f"part {i}/{n}: need 0 <= i < n")
+  return jobs[i * len(jobs) // n:(i + 1) * len(jobs) // n]
+
+
 _WARNED: set = set()
 
 
@@ -135,14 +147,19 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
 
 def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS, episodes: int = DEFAULT_EPISODES,
              per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0, backend: str | None = None, image_size: int = 64,
-             progress: bool = True, tasks=None) -> list[dict]:
-  """Make (or complete) the mixture under ``root``; returns the per-shard statistics."""
+             progress: bool = True, tasks=None, part: tuple[int, int] | None = None) -> list[dict]:
+  """Make (or complete) the mixture under ``root``; returns the per-shard statistics.
+
+  ``part=(i, n)``: only the i-th of n contiguous blocks of the shards (parallel generators).
+  """
   from tqdm import tqdm
   from ucag_jax.data import store
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
   n = max(1, int(round(episodes * scale)))
   jobs = plan_jobs(embodiments, n, per_shard, tasks)
+  if part is not None:
+    jobs = part_of(jobs, *part)
   all_stats, envs_cache = [], {}
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
   for job in bar:
@@ -175,6 +192,23 @@ def report(stats: list[dict]) -> str:
     dom = schema.FAMILY_DOMAIN[emb_lib.get(emb).family]
     lines.append(f"| {dom} | {emb} | {c['episodes']} | {c['frames']} | {c['frames'] / c['fps'] / 3600:.3f} |")
   return "\n".join(lines)
+
+
+def on_disk(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
+            episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
+            tasks=None) -> tuple[list[dict], list[str]]:
+  """The statistics of the mixture's shards that are complete on disk, and the names of those that are not."""
+  from ucag_jax.data import store
+  root = pathlib.Path(root)
+  n = max(1, int(round(episodes * scale)))
+  stats, missing = [], []
+  for job in plan_jobs(embodiments, n, per_shard, tasks):
+    sp = _stats_path(root, job.shard)
+    if sp.exists() and (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
+      stats.append(json.loads(sp.read_text()))
+    else:
+      missing.append(job.shard)
+  return stats, missing
 
 
 def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
@@ -212,14 +246,30 @@ def main(argv=None) -> int:
   ap.add_argument("--image-size", type=int, default=64)
   ap.add_argument("--tasks", default="", help="comma-separated task names (default: every demo task)")
   ap.add_argument("--no-progress", action="store_true")
+  ap.add_argument("--part", default=None, help="I/N: generate the I-th of N blocks of shards (0-based)")
+  ap.add_argument("--report", action="store_true", help="print the tables of what is on disk; generate nothing")
   args = ap.parse_args(argv)
   embs = tuple(e for e in args.embodiments.split(",") if e)
   from ucag_jax import embodiments as emb_lib
   for e in embs:
     emb_lib.get(e)  # unknown names: a clear error listing the known ones
+  tasks = tuple(t for t in args.tasks.split(",") if t) or None
+  if args.report:
+    stats, missing = on_disk(args.out, embs, args.episodes, args.per_shard, args.scale, tasks)
+    print(report(stats))
+    if missing:
+      print(f"\n{len(missing)} shard(s) not complete on disk: {', '.join(missing)}")
+    return 0
+  part = None
+  if args.part:
+    try:
+      part = tuple(int(x) for x in args.part.split("/"))
+      assert len(part) == 2 and 0 <= part[0] < part[1]
+    except (ValueError, AssertionError):
+      ap.error(f"--part {args.part!r}: expected I/N with 0 <= I < N, e.g. 0/4")
   t0 = time.perf_counter()
   stats = generate(args.out, embs, args.episodes, args.per_shard, args.scale, args.backend, args.image_size,
-                   progress=not args.no_progress, tasks=tuple(t for t in args.tasks.split(",") if t) or None)
+                   progress=not args.no_progress, tasks=tasks, part=part)
   print(report(stats))
   print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; backend {stats[0]['backend'] if stats else '-'})")
   return 0
