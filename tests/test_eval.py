@@ -96,3 +96,24 @@ def test_wilson_against_hand_computed():
   assert lo == 0.0 and hi == pytest.approx(3.8415 / 4.8415, abs=1e-4)
   lo, hi = report.wilson(10, 10)
   assert hi == pytest.approx(1.0) and lo == pytest.approx(0.7225, abs=1e-4)
+
+
+def test_parts_merge_into_the_suites_order(tmp_path):
+  """``--part I/N`` runs share an evaluation; ``--merge`` joins them in the suites' own order."""
+  from ucag_jax.eval import __main__ as cli
+  from ucag_jax.eval import report, suites
+  common = ["--mode", "oracle", "--suite", "single_arm,human_only", "--episodes", "1", "--max-steps", "2",
+            "--videos", "0", "--image-size", "16", "--backend", "c"]
+  for i in (0, 1):
+    assert cli.main(common + ["--part", f"{i}/2", "--out", str(tmp_path / f"p{i}")]) == 0
+  part0, _ = report.read_rows(str(tmp_path / "p0"))
+  assert len(part0) == 3  # items 0, 2, 4 of the five
+  assert cli.main(["--merge", str(tmp_path / "p0"), str(tmp_path / "p1"), "--out", str(tmp_path / "all")]) == 0
+  rows, meta = report.read_rows(str(tmp_path / "all"))
+  want = [(s.name, i.task) for s in suites.resolve("single_arm,human_only") for i in s.items]
+  assert [(r.suite, r.task) for r in rows] == want and "merged from" in meta
+  assert (tmp_path / "all" / "report.md").exists()
+  with pytest.raises(SystemExit, match="not an evaluation run directory"):
+    cli.main(["--merge", str(tmp_path / "nothing")])
+  with pytest.raises(SystemExit, match="expected I/N"):
+    cli.parse_part("2")

@@ -4,6 +4,12 @@
 
   python -m ucag_jax.eval [--ckpt PATH] [--suite all|NAME[,NAME]] [--backend c|mjx] [--full]
       [--episodes N] [--mode learned|analytic|oracle] [--k 5] [--max-steps N] [--videos 1] [--out DIR]
+      [--part I/N]
+  python -m ucag_jax.eval --merge DIR [DIR ...] [--out DIR]
+
+``--part I/N`` evaluates every N-th item from the I-th (0-based), so N processes
+(on several GPUs or CPU sets) share a run; ``--merge`` joins their ``rows.json``
+into one report.
 
 Default (quick) size: :data:`suites.QUICK_EPISODES` episode(s) per item, the
 perturbation suite on its first task only, the task family's own step limit — sized for a 2-core CPU in about 10 minutes over every suite. ``--full``:
@@ -15,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import time
 
@@ -53,7 +60,13 @@ def main(argv=None) -> int:
   ap.add_argument("--videos", type=int, default=1, help="episodes per item written as mp4")
   ap.add_argument("--image-size", type=int, default=None, help="oracle mode only (default 64)")
   ap.add_argument("--out", default=None)
+  ap.add_argument("--part", default=None, help="I/N: this process evaluates items I, I+N, I+2N, ...")
+  ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                  help="join finished runs' rows.json into one report (no evaluation)")
   a = ap.parse_args(argv)
+  if a.merge:
+    return merge(a.merge, a.out)
+  part = parse_part(a.part) if a.part else (0, 1)
 
   from tqdm import tqdm  # noqa: PLC0415
   from ucag_jax.eval import policies, report, rollout, suites  # noqa: PLC0415
@@ -76,11 +89,16 @@ def main(argv=None) -> int:
       first = items[0].task
       items = tuple(i for i in items if i.task == first)
     work += [(s.name, i) for i in items]
+  work = work[part[0]::part[1]]
   out = a.out or os.path.join("runs", "eval", report.stamp())
   os.makedirs(out, exist_ok=True)
   print(f"eval: {len(work)} items x {n_ep} episode(s), backend {backend}, mode {a.mode}, "
         f"max steps {max_steps or 'task default'} ({'full' if a.full else 'quick: pass --full / FULL=1 for 50 episodes'}), "
-        f"checkpoint {ckpt}, out {out}", flush=True)
+        f"checkpoint {ckpt}, out {out}" + (f", part {part[0]}/{part[1]}" if a.part else ""), flush=True)
+  meta = {"checkpoint": ckpt, "mode": a.mode, "backend": backend, "episodes per item": n_ep,
+          "size": "full" if a.full else "quick (few episodes; --full for 50 per item)",
+          "max control steps": max_steps or "task default (rollout.MAX_STEPS)", "k (steps per chunk)":
+          1 if a.mode == "oracle" else a.k, "image size": size}
   env_cache, pol_cache, rows = {}, {}, []
   bar = tqdm(total=len(work) * n_ep, unit="ep", dynamic_ncols=True)
   for suite_name, item in work:
@@ -99,20 +117,65 @@ def main(argv=None) -> int:
                            n_video=a.videos)
     rows.append(report.Row(suite_name, item.embodiment, item.task, item.family, int(res.success.sum()), n_ep,
                            int(res.final_success.sum()), time.time() - t0))
+    report.write_rows(out, rows, meta)  # an interrupted run keeps the items it finished
     for b in range(min(a.videos, n_ep)):
       name = f"{suite_name}_{item.name.replace('/', '_').replace('+', '_').replace('@', '')}_ep{b}.mp4"
       report.write_video(os.path.join(out, name), res.video, b, res.fps, env.robot.arm_valid,
                          f"{item.task} {'ok' if res.success[b] else 'fail'}")
     bar.update(n_ep)
   bar.close()
-  meta = {"checkpoint": ckpt, "mode": a.mode, "backend": backend, "episodes per item": n_ep,
-          "size": "full" if a.full else "quick (few episodes; --full for 50 per item)",
-          "max control steps": max_steps or "task default (rollout.MAX_STEPS)", "k (steps per chunk)":
-          1 if a.mode == "oracle" else a.k, "image size": size}
   path = report.write_report(out, rows, meta)
   print(open(path).read().split("![")[0])
   print(f"report: {path}")
   return 0
+
+
+def parse_part(text: str) -> tuple[int, int]:
+  """``"I/N"`` → ``(I, N)`` with 0 <= I < N; a clear error otherwise."""
+  try:
+    i, n = (int(x) for x in text.split("/"))
+  except ValueError:
+    raise SystemExit(f"--part {text!r}: expected I/N, e.g. 0/4") from None
+  if not 0 <= i < n:
+    raise SystemExit(f"--part {text!r}: need 0 <= I < N")
+  return i, n
+
+
+def merge(dirs, out: str | None) -> int:
+  """Join the ``rows.json`` of ``dirs`` (``--part`` runs of one evaluation) into one report."""
+  from ucag_jax.eval import report  # noqa: PLC0415
+  rows, metas = [], []
+  for d in dirs:
+    try:
+      r, m = report.read_rows(d)
+    except (FileNotFoundError, ValueError) as e:
+      raise SystemExit(f"--merge: {e}") from None
+    rows += r
+    metas.append(m)
+  keys = ("checkpoint", "mode", "backend", "episodes per item", "image size")
+  for d, m in zip(dirs[1:], metas[1:]):
+    diff = [k for k in keys if m.get(k) != metas[0].get(k)]
+    if diff:
+      raise SystemExit(f"--merge: {d} was run with other settings ({', '.join(diff)}) than {dirs[0]}")
+  out = out or os.path.join("runs", "eval", report.stamp() + "-merged")
+  os.makedirs(out, exist_ok=True)
+  for d in dirs:  # videos come along
+    for f in os.listdir(d):
+      if f.endswith(".mp4"):
+        shutil.copy2(os.path.join(d, f), os.path.join(out, f))
+  order = _item_order()  # the suites' own order, whatever the parts were
+  rows.sort(key=lambda r: order.get((r.suite, r.embodiment, r.task, r.family), len(order)))
+  meta = {**metas[0], "merged from": ", ".join(dirs)}
+  path = report.write_report(out, rows, meta)
+  print(open(path).read().split("![")[0])
+  print(f"report: {path}")
+  return 0
+
+
+def _item_order() -> dict:
+  from ucag_jax.eval import suites  # noqa: PLC0415
+  keys = [(s.name, i.embodiment, i.task, i.family) for s in suites.SUITES.values() for i in s.items]
+  return {k: n for n, k in enumerate(keys)}
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ whatever videos :func:`write_video` wrote there before.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import time
@@ -129,9 +130,35 @@ def stamp() -> str:
   return time.strftime("%Y%m%d-%H%M%S")
 
 
-def write_report(out_dir: str, rows, meta: dict) -> str:
-  """``report.md`` and ``success.png`` under ``out_dir``; returns the report path."""
+def write_rows(out_dir: str, rows, meta: dict) -> str:
+  """``rows.json``: the rows and the run's settings, machine-readable (rewritten after every item, so an
+  interrupted run keeps what it finished; :func:`read_rows` / ``--merge`` read it back)."""
   os.makedirs(out_dir, exist_ok=True)
+  path = os.path.join(out_dir, "rows.json")
+  tmp = path + ".tmp"
+  with open(tmp, "w") as f:
+    json.dump({"meta": meta, "rows": [dataclasses.asdict(r) for r in rows]}, f, indent=1)
+  os.replace(tmp, path)
+  return path
+
+
+def read_rows(out_dir: str) -> tuple[list[Row], dict]:
+  """The rows and settings of a run directory's ``rows.json``; a clear error if it is missing or broken."""
+  path = os.path.join(out_dir, "rows.json")
+  try:
+    with open(path) as f:
+      data = json.load(f)
+    return [Row(**r) for r in data["rows"]], dict(data.get("meta", {}))
+  except FileNotFoundError:
+    raise FileNotFoundError(f"{path} does not exist: {out_dir} is not an evaluation run directory") from None
+  except (json.JSONDecodeError, KeyError, TypeError) as e:
+    raise ValueError(f"{path} is not a valid rows file ({e}); rerun that evaluation") from None
+
+
+def write_report(out_dir: str, rows, meta: dict) -> str:
+  """``report.md``, ``rows.json`` and ``success.png`` under ``out_dir``; returns the report path."""
+  os.makedirs(out_dir, exist_ok=True)
+  write_rows(out_dir, rows, meta)
   if rows:
     bar_plot(rows, os.path.join(out_dir, "success.png"))
   md = markdown(rows, meta)
