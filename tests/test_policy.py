@@ -101,7 +101,7 @@ def test_attention_masks_keys_and_fully_masked_rows_are_finite():
 def test_config_presets_and_errors():
   tiny, base = config_lib.get_config("tiny"), config_lib.get_config("base")
   assert (tiny.width, tiny.n_views, tiny.image_size, tiny.compute_dtype) == (128, 2, 64, "float32")
-  assert (base.width, base.depth, base.n_heads, base.compute_dtype) == (384, 6, 6, "bfloat16")
+  assert (base.width, base.depth, base.n_heads, base.image_size, base.compute_dtype) == (256, 5, 4, 64, "bfloat16")
   assert config_lib.get_config("tiny", prior="analytic").prior == "analytic"
   with pytest.raises(ValueError, match="unknown policy config"):
     config_lib.get_config("huge")

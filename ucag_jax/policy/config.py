@@ -137,9 +137,10 @@ class PolicyConfig:
 CONFIGS: dict[str, PolicyConfig] = {
     # CPU default: ~1.5 M parameters, 64×64 views with 8×8 patches.
     "tiny": PolicyConfig(name="tiny"),
-    # GPU: ViT-S-like backbone on 128×128 views (256 patches per view).
-    "base": PolicyConfig(name="base", width=384, depth=6, n_heads=6, text_layers=2, patch_size=8,
-                         image_size=128, n_views=2, action_width=384, action_heads=8, aux_heads=6,
+    # GPU: 7.8 M parameters (15.5 MB as bfloat16, one shippable file), 64×64 views like the
+    # default data, 8×8 patches, a 5-layer 256-wide ViT and a 192-wide translator; bf16 compute.
+    "base": PolicyConfig(name="base", width=256, depth=5, n_heads=4, text_layers=1, patch_size=8,
+                         image_size=64, n_views=2, action_width=192, action_heads=8, aux_heads=4,
                          compute_dtype="bfloat16"),
 }
 
