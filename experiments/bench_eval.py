@@ -3,7 +3,7 @@
   python experiments/bench_eval.py [--batches 1,4,16] [--backend c|mjx] [--steps 40] [--size 32]
 
 CPU: the C backend at batch 1..16; GPU: MJX at 256.. (``--backend mjx --batches 256,1024``).
-A fresh tiny policy (throughput does not depend on its weights); the first run
+A fresh policy of ``--config`` (throughput does not depend on its weights); the first run
 of each batch size is a warm-up (compile) and is not timed.
 """
 
@@ -24,15 +24,16 @@ def main():
   ap.add_argument("--steps", type=int, default=40)
   ap.add_argument("--size", type=int, default=32)
   ap.add_argument("--k", type=int, default=5)
+  ap.add_argument("--config", default="tiny", help="policy preset (fresh weights): tiny | base")
   a = ap.parse_args()
   backend = a.backend or envs.default_backend()
   batches = [int(b) for b in (a.batches or ("1,4,16" if backend == "c" else "256,1024")).split(",")]
-  cfg = config.get_config("tiny", image_size=a.size)
+  cfg = config.get_config(a.config, image_size=a.size)
   params = model.init_policy(jax.random.PRNGKey(0), cfg)
   env = envs.Env("panda", tasks.get_task("pick_cube"), backend=backend, image_size=a.size)
   pol = policies.LearnedPolicy(params, cfg, "learned", k=a.k)
   ep_len = rollout.MAX_STEPS["single_arm"]
-  print(f"backend {backend}, device {jax.devices()[0].platform}, tiny policy, {a.size}px x "
+  print(f"backend {backend}, device {jax.devices()[0].device_kind}, {a.config} policy, {a.size}px x "
         f"{len(env.camera_ids)} views, k={a.k}, {a.steps} steps timed, episode = {ep_len} steps")
   print(f"| batch | env steps/s | episodes/hour |\n|---:|---:|---:|")
   for B in batches:

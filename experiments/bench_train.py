@@ -99,7 +99,11 @@ def main():
   ap.add_argument("--peak-tflops", type=float, default=None, help="device peak for MFU (default: PEAKS)")
   ap.add_argument("--set", nargs="*", default=[], help="PolicyConfig overrides key=value (e.g. compute_dtype=bfloat16)")
   ap.add_argument("--data", default=None, help="a store root: also time the host loader's batches/s")
+  ap.add_argument("--workers", type=int, default=0,
+                  help="with --data: also time ParallelLoader with this many worker processes")
+  ap.add_argument("--json", default=None, help="also write the rows (and loader rates) to this JSON file")
   args = ap.parse_args()
+  rows = []
   over = {}
   for kv in args.set:
     k, v = kv.split("=", 1)
@@ -114,24 +118,39 @@ def main():
   for config in args.configs.split(","):
     for stage in map(int, args.stages.split(",")):
       r = bench(config, stage, args.batch, args.steps, over)
+      rows.append(r)
       peak = args.peak_tflops or PEAKS.get((kind, "bfloat16" if "bfloat16" in r["dtype"] else "float32"))
       mfu = f"{100 * r['tflops'] / peak:.2f} %" if peak else "n/a (pass --peak-tflops)"
       print(f"| {config} | {stage} | {r['params_m']:.2f} | {r['dtype']} | {r['batch']} | {r['compile_s']:.1f} | "
             f"{r['step_ms']:.1f} | {r['samples_s']:.1f} | {r['gflop_sample']:.3f} | {r['tflops']:.4f} | {mfu} |",
             flush=True)
+  loader_rates = {}
   if args.data:
     from ucag_jax.data import loader as loader_lib
+    from ucag_jax.data import prefetch
     cfg = pconfig.get_config(args.configs.split(",")[0], **over)
-    ld = loader_lib.Loader(args.data, loader_lib.LoaderConfig(batch_size=args.batch, n_views=cfg.n_views,
-                                                            image_size=cfg.image_size))
-    ld.batch(0)
-    t0 = time.perf_counter()
-    n = 5
-    for i in range(1, n + 1):
-      ld.batch(i)
-    dt = (time.perf_counter() - t0) / n
-    print(f"\nhost loader ({args.data}): {args.batch / dt:.1f} samples/s ({1e3 * dt:.0f} ms per batch of {args.batch})")
-
+    lcfg = loader_lib.LoaderConfig(batch_size=args.batch, n_views=cfg.n_views, image_size=cfg.image_size)
+    print()
+    makers = [("in-process", lambda: loader_lib.Loader(args.data, lcfg))]
+    if args.workers:
+      makers.append((f"{args.workers} workers", lambda: prefetch.ParallelLoader(args.data, lcfg, workers=args.workers)))
+    for name, make in makers:
+      ld = make()
+      ld.batch(0)
+      n = 5 if name == "in-process" else 4 * args.workers
+      t0 = time.perf_counter()
+      for i in range(1, n + 1):
+        ld.batch(i)
+      dt = (time.perf_counter() - t0) / n
+      if hasattr(ld, "close"):
+        ld.close()
+      loader_rates[name] = args.batch / dt
+      print(f"host loader, {name} ({args.data}): {args.batch / dt:.1f} samples/s ({1e3 * dt:.0f} ms per batch "
+            f"of {args.batch})", flush=True)
+  if args.json:
+    import json
+    with open(args.json, "w") as f:
+      json.dump({"device": kind, "rows": rows, "loader_samples_s": loader_rates}, f, indent=1)
 
 if __name__ == "__main__":
   main()

@@ -68,6 +68,14 @@ def default_backend() -> str:
   return "mjx" if jax.default_backend() in ("gpu", "cuda", "rocm", "tpu") else "c"
 
 
+def _available_cpus() -> int:
+  """CPUs this process may run on (respects ``taskset`` / cgroup affinity; ``os.cpu_count`` does not)."""
+  try:
+    return max(1, len(os.sched_getaffinity(0)))
+  except (AttributeError, OSError):
+    return os.cpu_count() or 1
+
+
 @_pytree.dataclass
 class EnvState:
   """One environment's state (a leading B axis when batched).
@@ -194,7 +202,7 @@ class Env:
       self.reset = jax.jit(jax.vmap(self.reset_one))
       self.step = jax.jit(jax.vmap(self.step_one))
     else:
-      n = nthread or os.cpu_count() or 1
+      n = nthread or _available_cpus()
       self._datas = [mujoco.MjData(m) for _ in range(n)]
       self._scratch = mujoco.MjData(m)
       self.nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
