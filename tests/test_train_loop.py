@@ -230,6 +230,24 @@ def test_checkpoint_bfloat16_params_for_shipping(tmp_path):
   assert meta["leaves"]["params/backbone/w"]["stored"] == "bfloat16"
 
 
+def test_export_cli_ships_the_newest_checkpoint(tmp_path):
+  from ucag_jax.train import export
+  st = _state()
+  run = str(tmp_path / "stage3")
+  ckpt.save(run, st.params, step=4, opt_state=st.opt_state, config={"policy": {"name": "tiny"}},
+            data_stats={"episodes": {"human": 2}})
+  newest = ckpt.save(run, st.params, step=5, opt_state=st.opt_state, config={"policy": {"name": "tiny"}},
+                     data_stats={"episodes": {"human": 2}})
+  out = str(tmp_path / "ship.npz")
+  assert export.main([run, out]) == 0
+  ck = ckpt.restore(out)
+  assert ck.params_only and ck.step == 5 and ck.config["exported_from"] == newest
+  assert ck.config["policy"] == {"name": "tiny"} and ck.data_stats == {"episodes": {"human": 2}}
+  assert ckpt.read_meta(out)["leaves"]["params/backbone/w"]["stored"] == "bfloat16"
+  assert export.main([str(tmp_path / "nothing"), out]) == 1
+  assert export.main([newest, newest]) == 1
+
+
 def test_checkpoint_missing_and_corrupt_give_clear_errors(tmp_path):
   with pytest.raises(ckpt.CheckpointError, match=r"no checkpoint under .*stage1: run `make train STAGE=1` first"):
     ckpt.restore(str(tmp_path / "stage1"), hint="run `make train STAGE=1` first")
