@@ -107,7 +107,7 @@ def test_parts_merge_into_the_suites_order(tmp_path):
   for i in (0, 1):
     assert cli.main(common + ["--part", f"{i}/2", "--out", str(tmp_path / f"p{i}")]) == 0
   part0, _ = report.read_rows(str(tmp_path / "p0"))
-  assert len(part0) == 3  # items 0, 2, 4 of the five
+  assert len(part0) == 2  # the first block of the five items
   assert cli.main(["--merge", str(tmp_path / "p0"), str(tmp_path / "p1"), "--out", str(tmp_path / "all")]) == 0
   rows, meta = report.read_rows(str(tmp_path / "all"))
   want = [(s.name, i.task) for s in suites.resolve("single_arm,human_only") for i in s.items]

@@ -243,12 +243,17 @@ def test_parallel_loader_gives_the_same_batches(mixture):
 
 
 def test_generator_parts_cover_every_shard_once(mixture):
+  from ucag_jax import _parts
   jobs = generate.plan_jobs(("panda", "human_hand", "aloha"), 5, 2)
   for n in (1, 3, 7, len(jobs) + 2):
-    parts = [generate.part_of(jobs, i, n) for i in range(n)]
+    parts = [_parts.block(jobs, i, n) for i in range(n)]
     assert sum(parts, []) == jobs and max(map(len, parts)) - min(map(len, parts)) <= 1
   with pytest.raises(ValueError, match="0 <= i < n"):
-    generate.part_of(jobs, 3, 3)
+    _parts.block(jobs, 3, 3)
+  assert _parts.parse("2/5") == (2, 5)
+  for bad in ("2", "5/5", "a/b"):
+    with pytest.raises(ValueError, match="part"):
+      _parts.parse(bad)
   root, stats = mixture  # --report reads the same statistics back from disk
   got, missing = generate.on_disk(root, ("panda", "human_hand"), 2, 2, tasks=("pick_cube",))
   assert got == stats and missing == []

@@ -35,6 +35,8 @@ import pathlib
 import sys
 import time
 
+from ucag_jax import _parts
+
 import numpy as np
 
 DEFAULT_ROOT = "runs/data/default"
@@ -87,13 +89,6 @@ def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Jo
         parts = [per_shard] * (n // per_shard) + ([n % per_shard] if n % per_shard else [])
         jobs += [Job(emb, task.name, variant, i, k) for i, k in enumerate(parts)]
   return jobs
-
-
-def part_of(jobs: list, i: int, n: int) -> list:
-  """The i-th of n contiguous blocks of ``jobs`` (sizes differ by at most one; together: every job once)."""
-  if not 0 <= i < n:
-    raise ValueError(f"part {i}/{n}: need 0 <= i < n")
-  return jobs[i * len(jobs) // n:(i + 1) * len(jobs) // n]
 
 
 _WARNED: set = set()
@@ -159,7 +154,7 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   n = max(1, int(round(episodes * scale)))
   jobs = plan_jobs(embodiments, n, per_shard, tasks)
   if part is not None:
-    jobs = part_of(jobs, *part)
+    jobs = _parts.block(jobs, *part)
   all_stats, envs_cache = [], {}
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
   for job in bar:
@@ -263,10 +258,9 @@ def main(argv=None) -> int:
   part = None
   if args.part:
     try:
-      part = tuple(int(x) for x in args.part.split("/"))
-      assert len(part) == 2 and 0 <= part[0] < part[1]
-    except (ValueError, AssertionError):
-      ap.error(f"--part {args.part!r}: expected I/N with 0 <= I < N, e.g. 0/4")
+      part = _parts.parse(args.part)
+    except ValueError as e:
+      ap.error(str(e))
   t0 = time.perf_counter()
   stats = generate(args.out, embs, args.episodes, args.per_shard, args.scale, args.backend, args.image_size,
                    progress=not args.no_progress, tasks=tasks, part=part)

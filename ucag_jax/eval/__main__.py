@@ -7,7 +7,7 @@
       [--part I/N]
   python -m ucag_jax.eval --merge DIR [DIR ...] [--out DIR]
 
-``--part I/N`` evaluates every N-th item from the I-th (0-based), so N processes
+``--part I/N`` evaluates the I-th of N contiguous blocks of the items (0-based), so N processes
 (on several GPUs or CPU sets) share a run; ``--merge`` joins their ``rows.json``
 into one report.
 
@@ -26,6 +26,8 @@ import sys
 import time
 
 import numpy as np
+
+from ucag_jax import _parts
 
 DEFAULT_CKPT = "assets/checkpoints/reference.npz"
 FALLBACK_CKPT = "runs/train/stage3"
@@ -60,7 +62,7 @@ def main(argv=None) -> int:
   ap.add_argument("--videos", type=int, default=1, help="episodes per item written as mp4")
   ap.add_argument("--image-size", type=int, default=None, help="oracle mode only (default 64)")
   ap.add_argument("--out", default=None)
-  ap.add_argument("--part", default=None, help="I/N: this process evaluates items I, I+N, I+2N, ...")
+  ap.add_argument("--part", default=None, help="I/N: this process evaluates the I-th of N blocks of items")
   ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                   help="join finished runs' rows.json into one report (no evaluation)")
   a = ap.parse_args(argv)
@@ -89,7 +91,7 @@ def main(argv=None) -> int:
       first = items[0].task
       items = tuple(i for i in items if i.task == first)
     work += [(s.name, i) for i in items]
-  work = work[part[0]::part[1]]
+  work = _parts.block(work, *part)
   out = a.out or os.path.join("runs", "eval", report.stamp())
   os.makedirs(out, exist_ok=True)
   print(f"eval: {len(work)} items x {n_ep} episode(s), backend {backend}, mode {a.mode}, "
@@ -131,14 +133,11 @@ def main(argv=None) -> int:
 
 
 def parse_part(text: str) -> tuple[int, int]:
-  """``"I/N"`` → ``(I, N)`` with 0 <= I < N; a clear error otherwise."""
+  """``"I/N"`` → ``(I, N)``; exits with the expected form otherwise."""
   try:
-    i, n = (int(x) for x in text.split("/"))
-  except ValueError:
-    raise SystemExit(f"--part {text!r}: expected I/N, e.g. 0/4") from None
-  if not 0 <= i < n:
-    raise SystemExit(f"--part {text!r}: need 0 <= I < N")
-  return i, n
+    return _parts.parse(text)
+  except ValueError as e:
+    raise SystemExit(f"--{e}") from None
 
 
 def merge(dirs, out: str | None) -> int:
