@@ -84,7 +84,7 @@ def bench(config: str, stage: int, B: int, steps: int, overrides: dict) -> dict:
   jax.block_until_ready(m["loss"])
   dt = (time.perf_counter() - t0) / steps
   flops = model_lib.flops_per_sample(cfg)[f"train_stage{stage}"]
-  n_params = sum(model_lib.count_params(params).values())
+  n_params = model_lib.count_params(params)["total"]
   return dict(config=config, stage=stage, batch=B, compile_s=compile_s, step_ms=1e3 * dt, samples_s=B / dt,
               gflop_sample=flops / 1e9, tflops=flops * B / dt / 1e12, params_m=n_params / 1e6,
               dtype=str(cfg.compute_dtype), loss=float(m["loss"]))
@@ -116,7 +116,7 @@ def main():
         "| TFLOP/s | MFU |")
   print("|---|---|---|---|---|---|---|---|---|---|---|")
   for config in args.configs.split(","):
-    for stage in map(int, args.stages.split(",")):
+    for stage in [int(x) for x in args.stages.split(",") if x]:  # --stages "": the loader only
       r = bench(config, stage, args.batch, args.steps, over)
       rows.append(r)
       peak = args.peak_tflops or PEAKS.get((kind, "bfloat16" if "bfloat16" in r["dtype"] else "float32"))

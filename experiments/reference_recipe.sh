@@ -1,0 +1,131 @@
+#!/usr/bin/env bash
+# The reference checkpoint's recipe on one GPU machine (16 cores, 1 GPU):
+#   data   -> the mixture, EPISODES per task and variant, LANES generators of 2 cores each (C physics,
+#             rendering on the GPU), each capped at GEN_LIMIT_S (complete shards are kept)
+#   bench  -> experiments/bench_train.py (the config's train step, every stage) and
+#             experiments/bench_eval.py (the MJX closed loop), on the GPU while the generators run
+#   train  -> stages 1-3 of CONFIG; each stage's steps = its time budget (T1/T2/T3 s) x the measured
+#             rate (min of the train step and the loader with WORKERS processes) / batch
+#   export -> $R/reference.npz (bfloat16 params, python -m ucag_jax.train.export)
+#   eval   -> every suite in full (50 episodes an item) on the C backend with the policy on the GPU,
+#             EVAL_PARTS processes (python -m ucag_jax.eval --part I/N), then --merge
+#
+#   bash experiments/reference_recipe.sh [phase ...]      # default: data bench train export eval
+#
+# Everything goes under $R (default runs/ref); every phase resumes: complete shards, finished stages
+# and finished evaluation items are kept. Progress: $R/recipe.log, $R/logs/*.log. Settings are
+# environment variables (below); they are written to $R/settings.txt.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
+PY=${PY:-python3}
+R=${R:-runs/ref}
+DATA=${DATA:-$R/data}
+EPISODES=${EPISODES:-24}
+PER_SHARD=${PER_SHARD:-8}
+LANES=${LANES:-7}
+GEN_LIMIT_S=${GEN_LIMIT_S:-330}
+CONFIG=${CONFIG:-base}
+BATCH=${BATCH:-128}
+BATCH2=${BATCH2:-256}
+WORKERS=${WORKERS:-12}
+T1=${T1:-240}
+T2=${T2:-60}
+T3=${T3:-150}
+TRAIN_ARGS=${TRAIN_ARGS:-}
+EVAL_PARTS=${EVAL_PARTS:-6}
+EVAL_LIMIT_S=${EVAL_LIMIT_S:-330}
+EVAL_ARGS=${EVAL_ARGS:---suite all --full}
+BENCH_EVAL_BATCHES=${BENCH_EVAL_BATCHES:-256,1024,16384}
+PHASES=${*:-data bench train export eval}
+NCPU=$(nproc)
+mkdir -p "$R/logs"
+set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
+
+say() { echo "[recipe $(date +%H:%M:%S)] $*"; }
+TASKSET=$(command -v taskset || true)  # pin processes to cores where taskset exists
+has() { [[ " $PHASES " == *" $1 "* ]]; }
+
+bench_pid=
+if has bench; then
+  say "bench: bench_train ($CONFIG, batch $BATCH) and bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background"
+  ( last=$((NCPU - 1)); c="$((NCPU - 2))-$last"
+    timeout 300 ${TASKSET:+$TASKSET -c "$c"} $PY experiments/bench_train.py --configs "$CONFIG" --batch "$BATCH" --steps 20 \
+      --json "$R/bench_train.json" > "$R/bench_train.md" 2> "$R/logs/bench_train.log"
+    timeout 420 ${TASKSET:+$TASKSET -c "$c"} $PY experiments/bench_eval.py --backend mjx --config "$CONFIG" --size 64 \
+      --batches "$BENCH_EVAL_BATCHES" --steps 40 > "$R/bench_eval_mjx.md" 2> "$R/logs/bench_eval.log" ) &
+  bench_pid=$!
+fi
+
+if has data; then
+  say "data: $EPISODES episodes per task and variant into $DATA, $LANES generators, at most $GEN_LIMIT_S s"
+  for ((i = 0; i < LANES; i++)); do
+    timeout "$GEN_LIMIT_S" ${TASKSET:+$TASKSET -c "$(( (2 * i) % NCPU )),$(( (2 * i + 1) % NCPU ))"} $PY -m ucag_jax.data.generate --out "$DATA" \
+      --episodes "$EPISODES" --per-shard "$PER_SHARD" --backend c --no-progress --part "$i/$LANES" \
+      > "$R/logs/gen_$i.log" 2>&1 &
+  done
+  wait $(jobs -p | grep -v "^${bench_pid:-x}$")
+  $PY -m ucag_jax.data.generate --out "$DATA" --episodes "$EPISODES" --per-shard "$PER_SHARD" --report \
+    > "$R/data_report.md" 2> "$R/logs/data_report.log"
+  say "data done: $(grep -c '\.h5' "$DATA/index.json" 2>/dev/null || echo '?') index lines"; cat "$R/data_report.md"
+fi
+
+if [[ -n "$bench_pid" ]]; then
+  say "waiting for the benchmarks"; wait "$bench_pid"; cat "$R/bench_train.md" "$R/bench_eval_mjx.md"
+fi
+
+if has train; then
+  $PY experiments/bench_train.py --configs "$CONFIG" --stages "" --batch "$BATCH" --data "$DATA" \
+    --workers "$WORKERS" --json "$R/bench_loader.json" > "$R/bench_loader.md" 2> "$R/logs/bench_loader.log"
+  cat "$R/bench_loader.md"
+  read -r S1 S2 S3 < <($PY - "$R" "$WORKERS" "$T1" "$T2" "$T3" "$BATCH" "$BATCH2" <<'EOF'
+import json, os, sys
+r, w, t1, t2, t3, b, b2 = sys.argv[1], sys.argv[2], *map(float, sys.argv[3:8])
+def load(name):
+  p = os.path.join(r, name)
+  return json.load(open(p)) if os.path.exists(p) else {}
+comp = {row["stage"]: row["samples_s"] for row in load("bench_train.json").get("rows", [])}
+feed = load("bench_loader.json").get("loader_samples_s", {}).get(f"{w} workers", 500.0)
+out = []
+for stage, t, batch in ((1, t1, b), (2, t2, b2), (3, t3, b)):
+  rate = 0.8 * min(comp.get(stage, 1e9), feed)  # 20 % margin: logging, checkpoints, the first steps
+  out.append(max(50, int(t * rate / batch)))
+print(*out)
+EOF
+)
+  say "train: $CONFIG, steps $S1 / $S2 / $S3 (budgets $T1 / $T2 / $T3 s), $WORKERS loader workers"
+  for s in 1 2 3; do
+    steps_var="S$s"; t_var="T$s"; b=$BATCH; [[ $s == 2 ]] && b=$BATCH2
+    $PY -m ucag_jax.train --stage $s --config "$CONFIG" --no-progress --no-tensorboard \
+      steps=${!steps_var} batch_size=$b data_root="$DATA" run_root="$R/train" data_workers=$WORKERS \
+      time_limit_s=$(( ${!t_var} * 2 + 60 )) log_every=25 ckpt_every=500 $TRAIN_ARGS \
+      > "$R/logs/train_stage$s.log" 2>&1
+    rc=$?
+    tail -n 3 "$R/logs/train_stage$s.log"
+    if [[ $rc != 0 ]]; then say "stage $s exited with $rc (3: time limit; rerun this script to resume)"; exit $rc; fi
+  done
+fi
+
+if has export; then
+  $PY -m ucag_jax.train.export "$R/train/stage3" "$R/reference.npz" || exit 1
+fi
+
+if has eval; then
+  say "eval: $EVAL_ARGS, $EVAL_PARTS parts, at most $EVAL_LIMIT_S s"
+  per=$((NCPU / EVAL_PARTS)); [[ $per -lt 1 ]] && per=1
+  for ((i = 0; i < EVAL_PARTS; i++)); do
+    lo=$(( (i * per) % NCPU )); hi=$(( lo + per - 1 ))
+    timeout "$EVAL_LIMIT_S" ${TASKSET:+$TASKSET -c "$lo-$hi"} $PY -m ucag_jax.eval --ckpt "$R/reference.npz" --backend c \
+      $EVAL_ARGS --videos 1 --part "$i/$EVAL_PARTS" --out "$R/eval/part$i" > "$R/logs/eval_$i.log" 2>&1 &
+  done
+  wait
+  parts=(); for ((i = 0; i < EVAL_PARTS; i++)); do
+    if [[ -f "$R/eval/part$i/rows.json" ]]; then parts+=("$R/eval/part$i"); else say "eval part $i: no results"; fi
+    grep -q "^report:" "$R/logs/eval_$i.log" || say "eval part $i did not finish (time limit?): its rows.json holds the items it finished"
+  done
+  if [[ ${#parts[@]} -gt 0 ]]; then
+    $PY -m ucag_jax.eval --merge "${parts[@]}" --out "$R/eval/merged" > "$R/eval_report.md" 2>&1
+    cat "$R/eval_report.md"
+  fi
+fi
+say "done"
