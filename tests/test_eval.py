@@ -117,3 +117,51 @@ def test_parts_merge_into_the_suites_order(tmp_path):
     cli.main(["--merge", str(tmp_path / "nothing")])
   with pytest.raises(SystemExit, match="expected I/N"):
     cli.parse_part("2")
+
+
+_SHARDED_EVAL = """
+import jax, numpy as np
+from ucag_jax.eval import policies, rollout
+from ucag_jax.policy import config, model
+from ucag_jax.sim import envs, tasks
+assert jax.device_count() == 4, jax.devices()
+cfg = config.get_config("tiny", width=16, depth=1, n_heads=2, aux_heads=2, action_width=16, action_layers=1,
+                        action_heads=2, text_layers=0, motion_mult=1, image_size=16, patch_size=8, n_pool_queries=2)
+params = model.init_policy(jax.random.PRNGKey(0), cfg)
+env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=16)
+pol = policies.LearnedPolicy(params, cfg, "learned", k=5)
+assert rollout.env_sharding(4) is not None and rollout.env_sharding(3) is None
+four = rollout.evaluate(env, pol, [0, 1, 2, 3], max_steps=10, n_video=4)
+one = [rollout.evaluate(env, pol, [s], max_steps=10, n_video=1) for s in range(2)]  # B=1: one device
+one += [rollout.evaluate(env, pol, [2, 3], max_steps=10, n_video=2, devices=jax.devices()[:1])]
+np.testing.assert_array_equal(four.success, np.concatenate([r.success for r in one]))
+p1_four = four.video["p1"]
+p1_one = np.concatenate([r.video["p1"] for r in one])
+np.testing.assert_allclose(p1_four, p1_one, atol=1e-5)
+print("OK", float(np.abs(p1_four[:, -1] - p1_four[:, 0]).max()))
+"""
+
+
+def test_rollout_sharded_over_four_devices_matches_one():
+  """Environments split over 4 forced host devices run the same closed loops as one at a time."""
+  import subprocess
+  import sys
+  env = dict(os.environ, JAX_PLATFORMS="cpu",
+             XLA_FLAGS="--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false")
+  r = subprocess.run([sys.executable, "-c", _SHARDED_EVAL], env=env, capture_output=True, text=True, timeout=900)
+  assert r.returncode == 0 and "OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]
+  assert float(r.stdout.split("OK")[1]) > 1e-4  # the arm moved: the comparison is not of two still frames
+
+
+@pytest.mark.slow  # the MJX episode scan compiles for ~2 min on a 2-core CPU
+def test_mjx_closed_loop_matches_the_c_backend(tiny_policy):
+  """The one-scan MJX episode and the C loop run the same closed loop (same policy, same seeds)."""
+  params, cfg = tiny_policy
+  pol = policies.LearnedPolicy(params, cfg, "learned", k=5)
+  runs = {}
+  for backend in ("mjx", "c"):
+    env_b = envs.Env("panda", tasks.get_task("pick_cube"), backend=backend, image_size=SIZE)
+    runs[backend] = rollout.evaluate(env_b, pol, [0, 1], max_steps=10, n_video=2)
+  np.testing.assert_array_equal(runs["mjx"].success, runs["c"].success)
+  np.testing.assert_allclose(runs["mjx"].video["p1"], runs["c"].video["p1"], atol=1e-4)
+  assert np.abs(runs["c"].video["p1"][:, -1] - runs["c"].video["p1"][:, 0]).max() > 1e-4

@@ -15,7 +15,10 @@ the check at the last step (``final``) is reported too.
 Backends: ``"c"`` — a Python loop over re-planning points with the jitted
 batched policy and observation; ``"mjx"`` — the whole episode is one jitted
 ``lax.scan`` over re-planning points (an inner scan over the k steps),
-observations from the MJX data poses, vmapped over environments.
+observations from the MJX data poses, vmapped over environments. With several
+devices the environments' batch axis is split over all of them
+(:func:`shard_envs`; rendering, policy and MJX physics run where their
+environments live, params replicated).
 
 Determinism: an episode is a function of its seed (layout, camera path,
 perturbation draws); the policies are deterministic (no sampling).
@@ -34,6 +37,7 @@ Shapes: B environments, K views, S image side, H horizon, k executed steps.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -213,8 +217,9 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
                             text=np.asarray(text), text_mask=np.asarray(tmask), post_key=np.asarray(key)))
   setup = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *setups)
   if env.backend == "mjx":
-    state = jax.jit(jax.vmap(lambda pa, q, c, u: _mjx_reset_from_one(env, pa, q, c, u)))(
-        params, jnp.asarray(qpos), jnp.asarray(cam_path), jnp.asarray(ctrl))
+    reset = _cached(("mjx_reset", id(env)),
+                    lambda: jax.jit(jax.vmap(lambda pa, q, c, u: _mjx_reset_from_one(env, pa, q, c, u))))
+    state = reset(params, jnp.asarray(qpos), jnp.asarray(cam_path), jnp.asarray(ctrl))
   else:
     state = _c_reset_from(env, params, qpos, cam_path, ctrl)
   return state, setup, texts
@@ -282,6 +287,25 @@ def _video_slice(obs, n):
 _CACHE: dict = {}
 
 
+def env_sharding(n_envs: int, devices=None) -> jax.sharding.NamedSharding | None:
+  """The environments' batch axis split over ``devices`` (default: every device); None for one device
+  or when ``n_envs`` is not divisible by their number."""
+  devices = list(jax.devices() if devices is None else devices)
+  if len(devices) == 1 or n_envs % len(devices):
+    return None
+  mesh = jax.sharding.Mesh(np.array(devices), ("envs",))
+  return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("envs"))
+
+
+def shard_envs(tree, n_envs: int, devices=None):
+  """Put a pytree whose leaves lead with the B environments on ``devices``, B split over them; with one
+  device, on it (default: every device; a no-op when B is not divisible by their number)."""
+  sh = env_sharding(n_envs, devices)
+  if sh is None:
+    return tree if devices is None or len(devices) != 1 else jax.device_put(tree, devices[0])
+  return jax.device_put(tree, sh)
+
+
 def _cached(key, make):
   """Jitted functions per (env, policy, post-render spec): one compile per env, not per batch."""
   if key not in _CACHE:
@@ -290,7 +314,7 @@ def _cached(key, make):
 
 
 def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = None, n_video: int = 0,
-             progress=None) -> EpisodeResults:
+             progress=None, devices=None) -> EpisodeResults:
   """Run the closed loop for a batch of episodes (module docstring).
 
   Args:
@@ -302,6 +326,7 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
       family), rounded up to a multiple of ``policy.k``.
     n_video: record the first ``n_video`` episodes at each re-planning point.
     progress: optional callable ``(steps_done)`` called on the C backend.
+    devices: the devices the environments are split over (default: every device).
   """
   seeds = np.asarray(seeds, np.int64)
   B = len(seeds)
@@ -310,21 +335,24 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
   max_steps = int(max_steps or MAX_STEPS[env.task.family])
   n_plan = math.ceil(max_steps / k)
   state, setup, texts = start(env, seeds, perturbation)
+  shard = functools.partial(shard_envs, n_envs=B, devices=devices)
+  setup = shard(setup)
   post = post_spec(env, perturbation)
   obs_fn = jax.vmap(lambda s, *a: observe_one(env, s, post, *a))
   # observe_one reads only the scene (robot, cameras, render model), not the task: one compile per
   # embodiment and post-render spec serves every task of that scene.
   observe = _cached(("obs", env.scene.embodiment, env.image_size, env.backend, post), lambda: jax.jit(obs_fn))
-  obs0 = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
+  obs0 = observe(setup, *shard(tuple(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state))))))
   ctx = policy.init(env, state, obs0, setup)
   first = np.full(B, -1, np.int64)
   if env.backend == "mjx":
-    state, ever, final, first, vid = _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video)
+    state, ever, final, first, vid = _mjx_loop(env, policy, ctx, shard(state), setup, obs_fn, n_plan, k, n_video,
+                                               post)
   else:
     act = _cached(("act", id(policy)), lambda: jax.jit(policy.act))  # retraces per embodiment only
     frames = []
     for i in range(n_plan):
-      obs = observe(setup, *(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state)))))
+      obs = observe(setup, *shard(tuple(np.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state))))))
       if n_video:
         frames.append(jax.tree_util.tree_map(np.asarray, _video_slice(obs, n_video)))
       from ucag_jax.sim import scripted  # noqa: PLC0415
@@ -343,33 +371,33 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
                         video=vid, fps=envs_lib.CONTROL_HZ / k)
 
 
-def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video):
-  """The MJX episode: one jitted ``lax.scan`` over re-planning points."""
+def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video, post):
+  """The MJX episode: one jitted ``lax.scan`` over re-planning points (compiled once per env, policy,
+  post-render spec, length and video count; state, setup and the policy's context are arguments)."""
   from ucag_jax.sim import scripted  # noqa: PLC0415
   step = jax.vmap(env.step_one)
 
-  def plan(carry, i):
-    s, first = carry
-    d = s.physics
-    obs = obs_fn(setup, d.qpos, d.geom_xpos, d.geom_xmat, d.cam_xpos, d.cam_xmat)
-    chunk, mask = policy.act(ctx, obs, i * k, scripted.targets_80(env, s.ctrl))
-
-    def inner(c, j):
-      s, first = c
-      s = step(s, chunk[:, j], mask)
-      first = jnp.where((first < 0) & s.success, i * k + j + 1, first)
-      return (s, first), None
-
-    (s, first), _ = jax.lax.scan(inner, (s, first), jnp.arange(k))
-    return (s, first), (_video_slice(obs, n_video) if n_video else None)
-
-  @jax.jit
   def episode(state, setup_, ctx_):
-    del setup_, ctx_
+    def plan(carry, i):
+      s, first = carry
+      d = s.physics
+      obs = obs_fn(setup_, d.qpos, d.geom_xpos, d.geom_xmat, d.cam_xpos, d.cam_xmat)
+      chunk, mask = policy.act(ctx_, obs, i * k, scripted.targets_80(env, s.ctrl))
+
+      def inner(c, j):
+        s, first = c
+        s = step(s, chunk[:, j], mask)
+        first = jnp.where((first < 0) & s.success, i * k + j + 1, first)
+        return (s, first), None
+
+      (s, first), _ = jax.lax.scan(inner, (s, first), jnp.arange(k))
+      return (s, first), (_video_slice(obs, n_video) if n_video else None)
+
     first = jnp.full(state.step.shape, -1, jnp.int32)
     return jax.lax.scan(plan, (state, first), jnp.arange(n_plan, dtype=jnp.int32))
 
-  (state, first), vid = episode(state, setup, ctx)
+  run = _cached(("mjx", id(env), id(policy), post, n_plan, k, n_video), lambda: jax.jit(episode))
+  (state, first), vid = run(state, setup, ctx)
   if vid is not None:
     vid = jax.tree_util.tree_map(lambda x: np.swapaxes(np.asarray(x), 0, 1), vid)
   return state, np.asarray(state.ever_success), np.asarray(state.success), np.asarray(first), vid
