@@ -3,7 +3,8 @@
 #   data   -> the mixture, EPISODES per task and variant, LANES generators of 2 cores each (C physics,
 #             rendering on the GPU), each capped at GEN_LIMIT_S (complete shards are kept)
 #   bench  -> experiments/bench_train.py (the config's train step, every stage) and
-#             experiments/bench_eval.py (the MJX closed loop), on the GPU while the generators run
+#             experiments/bench_eval.py (the MJX closed loop), on the GPU and the last 4 cores while the
+#             generators run, each capped at BENCH_LIMIT_S
 #   train  -> stages 1-3 of CONFIG; each stage's steps = its time budget (T1/T2/T3 s) x the measured
 #             rate (min of the train step and the loader with WORKERS processes) / batch
 #   export -> $R/reference.npz (bfloat16 params, python -m ucag_jax.train.export)
@@ -21,40 +22,46 @@ export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1 XLA_PYTHO
 PY=${PY:-python3}
 R=${R:-runs/ref}
 DATA=${DATA:-$R/data}
-EPISODES=${EPISODES:-24}
-PER_SHARD=${PER_SHARD:-8}
-LANES=${LANES:-7}
-GEN_LIMIT_S=${GEN_LIMIT_S:-330}
+EPISODES=${EPISODES:-20}
+PER_SHARD=${PER_SHARD:-5}
+LANES=${LANES:-6}
+GEN_LIMIT_S=${GEN_LIMIT_S:-300}
+BENCH_LIMIT_S=${BENCH_LIMIT_S:-290}
 CONFIG=${CONFIG:-base}
 BATCH=${BATCH:-128}
 BATCH2=${BATCH2:-256}
 WORKERS=${WORKERS:-12}
-T1=${T1:-240}
+T1=${T1:-210}
 T2=${T2:-60}
-T3=${T3:-150}
+T3=${T3:-140}
 TRAIN_ARGS=${TRAIN_ARGS:-}
 EVAL_PARTS=${EVAL_PARTS:-6}
-EVAL_LIMIT_S=${EVAL_LIMIT_S:-330}
+EVAL_LIMIT_S=${EVAL_LIMIT_S:-300}
 EVAL_ARGS=${EVAL_ARGS:---suite all --full}
-BENCH_EVAL_BATCHES=${BENCH_EVAL_BATCHES:-256,1024,16384}
+BENCH_EVAL_BATCHES=${BENCH_EVAL_BATCHES:-256,4096,16384}
 PHASES=${*:-data bench train export eval}
 NCPU=$(nproc)
 mkdir -p "$R/logs"
-set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
+rm -f "$R/exit_code"
+trap 'echo $? > "$R/exit_code"' EXIT  # a watcher knows the recipe has ended, and how
+set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
 
 say() { echo "[recipe $(date +%H:%M:%S)] $*"; }
 TASKSET=$(command -v taskset || true)  # pin processes to cores where taskset exists
 has() { [[ " $PHASES " == *" $1 "* ]]; }
 
-bench_pid=
-if has bench; then
+bench_pids=()
+BT=""; [[ $NCPU -ge 8 ]] && BT=$TASKSET  # the benches get cores of their own on a big machine only
+if has bench; then  # on the last 4 cores, side by side, each finished within the data phase
   say "bench: bench_train ($CONFIG, batch $BATCH) and bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background"
-  ( last=$((NCPU - 1)); c="$((NCPU - 2))-$last"
-    timeout 300 ${TASKSET:+$TASKSET -c "$c"} $PY experiments/bench_train.py --configs "$CONFIG" --batch "$BATCH" --steps 20 \
-      --json "$R/bench_train.json" > "$R/bench_train.md" 2> "$R/logs/bench_train.log"
-    timeout 420 ${TASKSET:+$TASKSET -c "$c"} $PY experiments/bench_eval.py --backend mjx --config "$CONFIG" --size 64 \
-      --batches "$BENCH_EVAL_BATCHES" --steps 40 > "$R/bench_eval_mjx.md" 2> "$R/logs/bench_eval.log" ) &
-  bench_pid=$!
+  timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$((NCPU - 4))-$((NCPU - 3))"} $PY experiments/bench_train.py \
+    --configs "$CONFIG" --batch "$BATCH" --steps 20 --json "$R/bench_train.json" \
+    > "$R/bench_train.md" 2> "$R/logs/bench_train.log" &
+  bench_pids+=($!)
+  timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$((NCPU - 2))-$((NCPU - 1))"} $PY experiments/bench_eval.py \
+    --backend mjx --config "$CONFIG" --size 64 --batches "$BENCH_EVAL_BATCHES" --steps 40 \
+    > "$R/bench_eval_mjx.md" 2> "$R/logs/bench_eval.log" &
+  bench_pids+=($!)
 fi
 
 if has data; then
@@ -64,14 +71,15 @@ if has data; then
       --episodes "$EPISODES" --per-shard "$PER_SHARD" --backend c --no-progress --part "$i/$LANES" \
       > "$R/logs/gen_$i.log" 2>&1 &
   done
-  wait $(jobs -p | grep -v "^${bench_pid:-x}$")
+  gen_pids=$(jobs -p); for p in "${bench_pids[@]}"; do gen_pids=$(echo "$gen_pids" | grep -v "^$p$"); done
+  wait $gen_pids
   $PY -m ucag_jax.data.generate --out "$DATA" --episodes "$EPISODES" --per-shard "$PER_SHARD" --report \
     > "$R/data_report.md" 2> "$R/logs/data_report.log"
   say "data done: $(grep -c '\.h5' "$DATA/index.json" 2>/dev/null || echo '?') index lines"; cat "$R/data_report.md"
 fi
 
-if [[ -n "$bench_pid" ]]; then
-  say "waiting for the benchmarks"; wait "$bench_pid"; cat "$R/bench_train.md" "$R/bench_eval_mjx.md"
+if [[ ${#bench_pids[@]} -gt 0 ]]; then
+  say "waiting for the benchmarks"; wait "${bench_pids[@]}"; cat "$R/bench_train.md" "$R/bench_eval_mjx.md"
 fi
 
 if has train; then
