@@ -259,15 +259,83 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 
 # ---- humanoid (gr1) ---------------------------------------------------------------------------------
 # GR1's hands point forward with the palms facing each other (left palm -y, right palm +y); each
-# reaches (with that orientation) only to about y = 0 in front of the table (shoulder roll limits).
-# The open thumb reaches at most ~5.8 cm off the palm plane, 1.5 cm behind p1, and the closed hand
-# encloses ~3.5 cm; the humanoid scene's carton (4 cm square) and bread (4 cm wide, long axis along
-# x) are sized for it. Two hands cannot meet round an object where it lies, nor carry it to the far
-# side: only lift_object has a plan (see experiments/results/expert_success_bimanual_cpu.md).
+# reaches (with that orientation) only to about y = +-0.05 (shoulder-roll limits), so every plan
+# works with the hand on the object's side, and the layouts (tasks._humanoid_layout) keep what a
+# task needs on that hand's side. The open thumb reaches ~4 cm off the fingers, 4-5 cm above p1,
+# the closed hand encloses ~3.5 cm; the carton (4 cm square) and the bread (4 cm wide, long axis
+# along x) are sized for it. A hand grasps from beside the object: above it, straight down,
+# close, up. While it does, its palm normal (the frame's x) is tilted :data:`_HU_TILT_RAD` down
+# (a wrist roll): the pinky rises off the table and the thumb comes down onto the far shoulder of
+# the loaf's rounded top instead of riding on it, so p1 can go down to the loaf's centre (with a
+# level palm the closing fingers push the loaf away from under the thumb: bread 80 %).
 _HU_OBJECTS = ("bread", "carton")
 # p1 relative to the object's centre when closing, per object (bread, carton): along the left and
 # the right hand's frame x (m), then world up (m). Tuned on seeds 0-60 (the hands are not mirror images).
-_HU_GRASP = np.array([[0.005, 0.005, 0.01], [0.0, -0.005, 0.01]], np.float32)
+_HU_GRASP = np.array([[0.005, 0.005, 0.0], [0.0, -0.005, 0.0]], np.float32)
+_HU_TILT_RAD = 0.3  # palm normal below the horizontal while grasping (wrist roll limit 0.37 rad)
+_HU_ABOVE_M = 0.10  # approach height above the grasp point
+_HU_SLOW_M = 0.012  # p1 step clip while holding (m per control step)
+_HU_CARRY_M = 0.02  # p1 step clip carrying sideways (fast: a slow carry lets the object creep and tilt in the hand)
+_HU_CARRY_STEPS = 20
+# Openness the hand closes to: the fingers stop on the object instead of pressing on. Fully closed
+# (γ = 0), the fingers' squeeze against the thumb tips the carton 35-50 deg in the hand and pushes
+# the loaf out (bread 88 %); at 0.5 both are held upright (lift_object seeds 0-199: 98 %).
+_HU_HOLD_GAMMA = 0.5
+_HU_HOLD_GAMMA_CARTON = 0.5
+
+
+def _hu_frames(R_world: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """``approach (2, 3), closing (2, 3)`` of each hand while grasping (world): the palm normal
+  turned :data:`_HU_TILT_RAD` below the horizontal about the hand's forward axis, the approach
+  (fingers forward) kept as at the start, made orthogonal to it."""
+  x = R_world[:, :, 0].at[:, 2].set(0.0)
+  x = x / geometry.safe_norm(x, axis=-1, keepdims=True)  # safe: the palm normal is near horizontal
+  closing = np.cos(_HU_TILT_RAD) * x - np.sin(_HU_TILT_RAD) * _E_Z
+  a = R_world[:, :, 2]
+  a = a - jnp.sum(a * closing, axis=-1, keepdims=True) * closing
+  return a / geometry.safe_norm(a, axis=-1, keepdims=True), closing
+
+
+def _hu_grasp_offset(params, R_world, side) -> jax.Array:
+  """``(3,)`` p1 minus the object's centre when the hand on ``side`` closes on object ``choice[0]``."""
+  off = jnp.asarray(_HU_GRASP)[params.choice[0]]
+  return _pick([off[0] * R_world[0, :, 0], off[1] * R_world[1, :, 0]], side) + off[2] * _E_Z
+
+
+def _hu_one_hand(ph: _Phases, side, p1_world, R_world, seq) -> _Phases:
+  """Phases in which the hand on ``side`` (traced) follows ``seq``, ``(steps, target (3,), γ,
+  max_step_m)`` each, turned to its grasping frame (:func:`_hu_frames`); the other hand holds
+  still, open, in its start pose."""
+  approach, closing = _hu_frames(R_world)
+  appr = _side_select(side, approach[side], R_world[0, :, 2], R_world[1, :, 2])
+  clos = _side_select(side, closing[side], R_world[0, :, 0], R_world[1, :, 0])
+  for steps, tgt, g, max_step in seq:
+    left, right = _side_select(side, tgt, p1_world[0], p1_world[1])
+    ph.add(steps, left=left, right=right, gamma=_side_select(side, g, 1.0, 1.0), approach=appr, closing=clos,
+           max_step_m=max_step)
+  return ph
+
+
+def _hu_hold_gamma(params) -> jax.Array:
+  return jnp.where(params.choice[0] == 1, _HU_HOLD_GAMMA_CARTON, _HU_HOLD_GAMMA)
+
+
+def _hu_pick(at: jax.Array, lift_to, g) -> list:
+  """The hand's pick: above ``at`` (p1 when closing), straight down, close to ``g``, up to world z ``lift_to``."""
+  return [(25, at + _HU_ABOVE_M * _E_Z, 1.0, 0.02), (20, at, 1.0, 0.02), (20, at, g, _HU_SLOW_M),
+          (30, at.at[2].set(lift_to), g, _HU_SLOW_M)]
+
+
+def _hu_place(at: jax.Array, place: jax.Array, carry_z, g) -> list:
+  """Carry the held object from its pick (p1 at ``at``, already up at ``carry_z``) over ``place``
+  (p1 there at release), down, open, up."""
+  over = place.at[2].set(carry_z)
+  return [(_HU_CARRY_STEPS, over, g, _HU_CARRY_M), (20, place, g, 0.008), (15, place, 1.0, 0.02),
+          (20, place + 0.10 * _E_Z, 1.0, 0.02)]
+
+
+def _hu_script(ph: _Phases) -> scripted.Script:
+  return ph.script(yaw_target_rad=jnp.zeros(2), yaw_period_rad=jnp.full(2, np.pi), orient="full")
 
 
 def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -275,16 +343,62 @@ def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.S
   other hand holds still."""
   pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
   side = params.choice[1]
-  off = jnp.asarray(_HU_GRASP)[params.choice[0]]
-  n_palm = _pick([off[0] * R_world[0, :, 0], off[1] * R_world[1, :, 0]], side)
-  at = pos + n_palm + off[2] * _E_Z
-  ph = _Phases(p1_world, R_world)
-  for steps, tgt, g in ((25, at + 0.10 * _E_Z, 1.0), (20, at, 1.0), (20, at, 0.0), (30, at + 0.10 * _E_Z, 0.0),
-                        (10, at + 0.10 * _E_Z, 0.0)):
-    left, right = _side_select(side, tgt, p1_world[0], p1_world[1])
-    ph.add(steps, left=left, right=right, gamma=_side_select(side, g, 1.0, 1.0),
-           max_step_m=0.012 if g == 0.0 else 0.02)
-  return ph.script(yaw_target_rad=jnp.zeros(2), yaw_period_rad=jnp.full(2, np.pi), orient="none")
+  at = pos + _hu_grasp_offset(params, R_world, side)
+  g = _hu_hold_gamma(params)
+  seq = _hu_pick(at, at[2] + 0.10, g) + [(10, at + 0.10 * _E_Z, g, _HU_SLOW_M)]
+  return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
+
+
+_HU_RELEASE_DZ_M = 0.008  # a placed object's centre above its resting height when the hand opens
+_HU_RIM_CLEAR_M = 0.025  # a carried object's bottom above the box rim / tray handles
+
+
+def _hu_carry_z(scene, qpos, obj_index, top_z, offset) -> jax.Array:
+  """World z of p1 carrying object ``obj_index`` (traced) with its bottom :data:`_HU_RIM_CLEAR_M` above ``top_z``."""
+  half_z = jnp.asarray(scene.static.obj_half)[jnp.asarray([scene.static.object_index(n) for n in _HU_OBJECTS]), 2]
+  return top_z + _HU_RIM_CLEAR_M + half_z[obj_index] + offset[2]
+
+
+def _hu_rest_z(scene, obj_index, support_top_z) -> jax.Array:
+  """World z of object ``obj_index``'s (traced) centre resting upright on a surface at ``support_top_z``."""
+  return _pick([_rest_z(scene, n, support_top_z) for n in _HU_OBJECTS], obj_index)
+
+
+def plan_object_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The hand on the object's side (the box is on that side too) picks it, carries it over the
+  box's centre with its bottom above the rim, lowers it onto the floor and lets go."""
+  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
+  side = params.choice[1]
+  off = _hu_grasp_offset(params, R_world, side)
+  at = pos + off
+  st = scene.static
+  box = st.object_poses(qpos)[st.object_index("box")]
+  rim_z = box[2] + st.obj_wall_top_z[st.object_index("box")]
+  carry_z = _hu_carry_z(scene, qpos, params.choice[0], rim_z, off)
+  place = box[:3].at[2].set(_hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "box"))
+                            + _HU_RELEASE_DZ_M) + off
+  g = _hu_hold_gamma(params)
+  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g)
+  return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
+
+
+def plan_tray_to_plate(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The hand on the plate's side (``choice[1]``; the object lies on that half of the tray) picks
+  the object off the tray, carries it over the plate's centre, lowers it onto the plate and lets go."""
+  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
+  side = params.choice[1]
+  off = _hu_grasp_offset(params, R_world, side)
+  at = pos + off
+  st = scene.static
+  tray = st.object_poses(qpos)[st.object_index("tray")]
+  handle_top_z = tray[2] + st.obj_half[st.object_index("tray"), 2]
+  carry_z = _hu_carry_z(scene, qpos, params.choice[0], handle_top_z, off)
+  plate = st.object_poses(qpos)[st.object_index("plate")]
+  place = plate[:3].at[2].set(_hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "plate"))
+                              + _HU_RELEASE_DZ_M) + off
+  g = _hu_hold_gamma(params)
+  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g)
+  return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
 
 
 PLANS: dict[str, PlanFn] = {
@@ -293,6 +407,8 @@ PLANS: dict[str, PlanFn] = {
     "place_cube_side_plate": plan_place_cube_side_plate,
     "cubes_in_box": plan_cubes_in_box,
     "lift_object": plan_lift_object,
+    "object_in_box": plan_object_in_box,
+    "tray_to_plate": plan_tray_to_plate,
 }
 _HUMANOID_TASKS = ("tray_to_plate", "lift_object", "object_in_box", "handover_object")
 FAMILIES: dict[str, tuple[str, ...]] = {

@@ -202,9 +202,10 @@ class _LayoutBuilder:
     self.support[i] = self.st.object_index(support)
 
   def sample(self, key, order: Sequence[str], tray_choice=(None, None)) -> jax.Array:
-    """Sample the layout. ``tray_choice = (index, {obj: (lo, hi)})``: object
-    ``_HU_OBJECTS[index]`` (traced) rests on the tray in the given local box
-    instead; both variants are sampled and the chosen one kept (static shapes)."""
+    """Sample the layout. ``tray_choice = (index, {obj: (lo, hi[, yaw])})``: object
+    ``_HU_OBJECTS[index]`` (traced) rests on the tray in the given local box (and
+    yaw range relative to the tray, default +-0.05 rad) instead; both variants are
+    sampled and the chosen one kept (static shapes)."""
     missing = [n for n, lo in zip(self.st.object_names, self.lo) if lo is None]
     if missing:
       raise ValueError(f"no placement for {missing}")
@@ -218,11 +219,11 @@ class _LayoutBuilder:
                            tuple(self.support), idx)
     tray = self.st.object_index("tray")
     variants = []
-    for i, (l_lo, l_hi) in local.items():
+    for i, (l_lo, l_hi, *l_yaw) in local.items():
       support = list(self.support)
       support[i] = tray
       v_lo, v_hi, v_yaw = lo.at[i].set(l_lo), hi.at[i].set(l_hi), yaw.copy()
-      v_yaw[i] = (-0.05, 0.05)
+      v_yaw[i] = l_yaw[0] if l_yaw else (-0.05, 0.05)
       variants.append(sample_layout(key, self.st, v_lo, v_hi, jnp.asarray(v_yaw[:, 0]), jnp.asarray(v_yaw[:, 1]),
                                     tuple(support), idx))
     return jnp.stack(variants)[which]
@@ -820,29 +821,53 @@ _HU_WORDS = {"bread": "bread", "carton": "milk carton"}
 _BREAD_YAW = (-0.2, 0.2)  # long axis along x: the hands (palms facing +-y) close across it
 
 
+# GR1's hands reach across to about y = +-0.05 only (shoulder-roll limits; palms facing each
+# other): an object the hand on the plate's side takes off the tray must lie on that half of it.
+_HU_TRAY_SHIFT_M = 0.09  # tray_to_plate: the tray's centre this far towards the plate (world y)
+_HU_TRAY_BACK_M = 0.04  # tray_to_plate: and this far back towards the robot (world -x)
+_HU_PLATE_SHIFT_M = 0.055  # tray_to_plate: the plate this far further out (clear of the shifted tray)
+_HU_ON_TRAY_X_M = (-0.01, 0.01)  # tray_to_plate: the object's centre along the tray's body x, towards the plate
+
+
 def _humanoid_layout(key, st, plate_side: jax.Array, obj0_side: jax.Array,
                      on_tray: jax.Array | None = None) -> jax.Array:
   """Tray in the middle; plate on ``plate_side`` (0 left), box opposite; the two objects in
   the front row, the first (bread) on ``obj0_side``, except object ``on_tray`` (if given),
-  which starts on the tray."""
+  which starts on the tray: then the tray is :data:`_HU_TRAY_SHIFT_M` towards the plate and
+  the object lies on the tray's plate half with its long axis along world x (the way the
+  bread lies in the front row), within reach of the hand on the plate's side."""
   b = _LayoutBuilder(st)
   sides = [b.region("left"), b.region("right")]
-  b.on_table("tray", "centre", yaw=(np.pi / 2 - 0.05, np.pi / 2 + 0.05))
-  b.on_table("plate", _select(plate_side, sides), yaw=_PLATE_YAW)
+  plate_region = _select(plate_side, sides)
+  if on_tray is None:
+    b.on_table("tray", "centre", yaw=(np.pi / 2 - 0.05, np.pi / 2 + 0.05))
+  else:
+    lo, hi = b.region("centre")
+    toward_y = jnp.where(plate_side == 0, 1.0, -1.0) * jnp.array([0.0, 1.0], jnp.float32)
+    shift = _HU_TRAY_SHIFT_M * toward_y - jnp.array([_HU_TRAY_BACK_M, 0.0], jnp.float32)
+    b.on_table("tray", (lo + shift, hi + shift), yaw=(np.pi / 2 - 0.05, np.pi / 2 + 0.05))
+    plate_region = tuple(r + _HU_PLATE_SHIFT_M * toward_y for r in plate_region)
+  b.on_table("plate", plate_region, yaw=_PLATE_YAW)
   b.on_table("box", _select(1 - plate_side, sides), yaw=(np.pi / 2 - 0.1, np.pi / 2 + 0.1))
   front = [b.region("front_left"), b.region("front_right")]
   b.on_table("bread", _select(obj0_side, front), yaw=_BREAD_YAW)
   b.on_table("carton", _select(1 - obj0_side, front))
   support = None
   if on_tray is not None:
-    # The chosen object rests on the tray (along its long body-x axis) instead.
+    # The chosen object rests on the tray instead, turned -90 deg to it (the tray lies across,
+    # yaw ~pi/2: the object's long axis then runs along world x), on the plate's half of it
+    # (the tray's body +x is world +y, the left).
     tray = st.object_index("tray")
     inner = np.asarray(st.obj_inner_half[tray])
+    toward = jnp.where(plate_side == 0, 1.0, -1.0)
     support = {}
-    for k, obj in enumerate(_HU_OBJECTS):
+    for obj in _HU_OBJECTS:
       i = st.object_index(obj)
-      room = np.maximum(inner - np.asarray(st.obj_half[i, :2]) - 0.003, 0.0)
-      support[i] = (jnp.asarray(-room, jnp.float32), jnp.asarray(room, jnp.float32))
+      room_y = max(float(inner[1] - st.obj_half[i, 0]) - 0.003, 0.0)  # the object's x along the tray's y
+      x0, x1 = toward * _HU_ON_TRAY_X_M[0], toward * _HU_ON_TRAY_X_M[1]
+      support[i] = (jnp.stack([jnp.minimum(x0, x1), jnp.asarray(-room_y, jnp.float32)]),
+                    jnp.stack([jnp.maximum(x0, x1), jnp.asarray(room_y, jnp.float32)]),
+                    (-np.pi / 2 - 0.05, -np.pi / 2 + 0.05))
   return b.sample(key, ("tray", "plate", "box") + _HU_OBJECTS, tray_choice=(on_tray, support))
 
 
@@ -855,8 +880,10 @@ class TrayToPlate(Task):
     return jnp.array([jax.random.randint(k1, (), 0, 2), jax.random.randint(k2, (), 0, 2)], jnp.int32)
 
   def _layout(self, key, st, choice):
-    k_side, k = jax.random.split(key)
-    return _humanoid_layout(k, st, choice[1], jax.random.randint(k_side, (), 0, 2), on_tray=choice[0])
+    # The object left in the front row lies on the far side from the plate, clear of the tray.
+    _, k = jax.random.split(key)
+    front_side = jnp.where(choice[0] == 0, choice[1], 1 - choice[1])  # the bread's side: the other object's
+    return _humanoid_layout(k, st, choice[1], front_side.astype(jnp.int32), on_tray=choice[0])
 
   def words(self, choice):
     return {"object": _HU_WORDS[_HU_OBJECTS[int(choice[0])]]}
@@ -917,14 +944,15 @@ class LiftObject(Task):
 
 @dataclasses.dataclass(frozen=True)
 class ObjectInBox(Task):
-  """choice ``[object, side it starts on]``."""
+  """choice ``[object, side it starts on]``; the box is on that side too."""
 
   def _choice(self, key):
     return _front_choice(key)
 
   def _layout(self, key, st, choice):
-    k_plate, k = jax.random.split(key)
-    return _humanoid_layout(k, st, jax.random.randint(k_plate, (), 0, 2), _obj0_side(choice))
+    # The box on the object's side (the plate opposite): one hand reaches both.
+    _, k = jax.random.split(key)
+    return _humanoid_layout(k, st, 1 - choice[1], _obj0_side(choice))
 
   def words(self, choice):
     return {"object": _HU_WORDS[_HU_OBJECTS[int(choice[0])]]}
