@@ -90,11 +90,19 @@ def bench_eval(args, n_all: int) -> None:
   else:
     cfg = pconfig.get_config(args.config)
     params = model_lib.init_policy(jax.random.PRNGKey(0), cfg)
-  pol = policies.LearnedPolicy(params, cfg, "learned", k=5)
+  learned = policies.LearnedPolicy(params, cfg, "learned", k=5)
+  oracles = {}
+
+  def policy_for(env):  # --mode oracle: the scripted experts, so that the successes are not all zero
+    if args.mode == "learned":
+      return learned
+    return oracles.setdefault(id(env), policies.OraclePolicy(env))
   suite = suites.get_suite(args.suite)
   backend = args.backend or envs.default_backend()
   print(f"\n## Closed-loop evaluation ({args.suite}: {len(suite.items)} items x {args.episodes} episodes, "
-        f"backend {backend}, {'checkpoint ' + args.ckpt if args.ckpt else 'fresh ' + args.config + ' policy'})\n")
+        f"backend {backend}, " + ("scripted experts" if args.mode == "oracle" else
+                                 'checkpoint ' + args.ckpt if args.ckpt else 'fresh ' + args.config + ' policy')
+        + ")\n")
   print("| devices | wall s (after compile) | episodes/hour | successes per item |")
   print("|---|---|---|---|")
   env_cache, results = {}, {}
@@ -107,7 +115,8 @@ def bench_eval(args, n_all: int) -> None:
         if key not in env_cache:
           env_cache[key] = envs.Env(item.embodiment, tasks.get_task(item.task), backend=backend,
                                     image_size=cfg.image_size)
-        r = rollout.evaluate(env_cache[key], pol, item.seeds(args.episodes), perturbation=item.perturbation,
+        r = rollout.evaluate(env_cache[key], policy_for(env_cache[key]), item.seeds(args.episodes),
+                             perturbation=item.perturbation,
                              max_steps=args.max_steps, devices=devices)
         succ.append(int(r.success.sum()))
       dt = time.perf_counter() - t0
@@ -131,6 +140,7 @@ def main():
   ap.add_argument("--max-steps", type=int, default=None, help="control steps (default: the task's limit)")
   ap.add_argument("--backend", default=None, choices=("c", "mjx"))
   ap.add_argument("--ckpt", default=None, help="evaluate this checkpoint (default: a fresh policy)")
+  ap.add_argument("--mode", default="learned", choices=("learned", "oracle"), help="the evaluated policy")
   ap.add_argument("--skip", default="", help="train | eval")
   args = ap.parse_args()
   n = jax.device_count()
