@@ -33,24 +33,40 @@ def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_s
   """Roll the expert on every seed; returns counts, rate, mean steps and the failed seeds."""
   env = envs.Env(embodiment, tasks.get_task(task_name), backend=backend, image_size=image_size)
   expert = experts.Expert(env)
-  ok, steps = [], []
+  ok, steps, choice = [], [], []
   t0 = time.time()
   for i in range(0, len(seeds), batch):
     s = seeds[i:i + batch]
     res = experts.run(env, experts.seed_keys(s), record=False, seeds=s, expert=expert)
     ok.append(res.success)
     steps.append(res.n_steps)
-  ok, steps = np.concatenate(ok), np.concatenate(steps)
+    choice.append(np.asarray(res.params.choice))
+  ok, steps, choice = np.concatenate(ok), np.concatenate(steps), np.concatenate(choice)
   return dict(embodiment=embodiment, task=task_name, episodes=len(seeds), successes=int(ok.sum()),
               rate=float(ok.mean()), mean_steps=float(steps[ok].mean()) if ok.any() else float("nan"),
-              failed=seeds[~ok].tolist(), wall_s=time.time() - t0)
+              failed=seeds[~ok].tolist(), wall_s=time.time() - t0, by_object=_by_object(task_name, choice, ok))
+
+
+#: Humanoid tasks: ``choice[0]`` is the object (``tasks._HU_OBJECTS`` order).
+_HUMANOID_OBJECTS = ("bread", "carton")
+
+
+def _by_object(task_name: str, choice: np.ndarray, ok: np.ndarray) -> dict:
+  """``{object: (successes, episodes)}`` for the humanoid tasks (choice slot 0), else empty."""
+  if tasks.get_task(task_name).family != "humanoid":
+    return {}
+  return {o: (int(ok[choice[:, 0] == k].sum()), int((choice[:, 0] == k).sum()))
+          for k, o in enumerate(_HUMANOID_OBJECTS)}
 
 
 def table(rows: list[dict]) -> str:
-  lines = ["| embodiment | task | episodes | successes | rate | mean steps |", "|---|---|---:|---:|---:|---:|"]
+  by_obj = any(r.get("by_object") for r in rows)
+  lines = ["| embodiment | task | episodes | successes | rate | mean steps |" + (" per object |" if by_obj else ""),
+           "|---|---|---:|---:|---:|---:|" + ("---|" if by_obj else "")]
   for r in rows:
+    cell = ", ".join(f"{o} {k}/{n}" for o, (k, n) in r.get("by_object", {}).items())
     lines.append(f"| {r['embodiment']} | {r['task']} | {r['episodes']} | {r['successes']} | {r['rate']:.1%} | "
-                 f"{r['mean_steps']:.1f} |")
+                 f"{r['mean_steps']:.1f} |" + (f" {cell} |" if by_obj else ""))
   return "\n".join(lines)
 
 

@@ -24,8 +24,16 @@ closing axis lines up with the cube faces or across the tray handles):
 * ``place_cube_side_plate``: the arm on that side picks and places;
 * ``cubes_in_box``: each arm lowers the cube on its side into its half of the box.
 
-Humanoid (gr1): ``lift_object`` only (carton 98 %, bread 80 % over 200 seeds;
-see the section's comment).
+Humanoid (gr1): one hand at a time, on the object's side, grasping from beside
+the object with the palm tilted down (see the section's comment):
+
+* ``lift_object``: the hand on the object's side picks it and lifts it;
+* ``object_in_box``: picks it, carries it over the box (on the same side) and lets it down;
+* ``tray_to_plate``: picks it off the plate-side half of the tray, puts it on the plate;
+* ``handover_object``: the giver sets the object down at the midline and withdraws, the
+  receiver picks it up there (the two hands cannot both close round it at once).
+
+Success rates: ``experiments/results/expert_success_humanoid_cpu.md``.
 
 Shapes: P phases (static per task), O objects of the scene.
 """
@@ -281,7 +289,6 @@ _HU_CARRY_STEPS = 20
 # (γ = 0), the fingers' squeeze against the thumb tips the carton 35-50 deg in the hand and pushes
 # the loaf out (bread 88 %); at 0.5 both are held upright (lift_object seeds 0-199: 98 %).
 _HU_HOLD_GAMMA = 0.5
-_HU_HOLD_GAMMA_CARTON = 0.5
 
 
 def _hu_frames(R_world: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -316,10 +323,6 @@ def _hu_one_hand(ph: _Phases, side, p1_world, R_world, seq) -> _Phases:
   return ph
 
 
-def _hu_hold_gamma(params) -> jax.Array:
-  return jnp.where(params.choice[0] == 1, _HU_HOLD_GAMMA_CARTON, _HU_HOLD_GAMMA)
-
-
 def _hu_pick(at: jax.Array, lift_to, g) -> list:
   """The hand's pick: above ``at`` (p1 when closing), straight down, close to ``g``, up to world z ``lift_to``."""
   return [(25, at + _HU_ABOVE_M * _E_Z, 1.0, 0.02), (20, at, 1.0, 0.02), (20, at, g, _HU_SLOW_M),
@@ -344,13 +347,27 @@ def plan_lift_object(scene, task, params, p1_world, R_world, qpos) -> scripted.S
   pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
   side = params.choice[1]
   at = pos + _hu_grasp_offset(params, R_world, side)
-  g = _hu_hold_gamma(params)
+  g = _HU_HOLD_GAMMA
   seq = _hu_pick(at, at[2] + 0.10, g) + [(10, at + 0.10 * _E_Z, g, _HU_SLOW_M)]
   return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
 
 
 _HU_RELEASE_DZ_M = 0.008  # a placed object's centre above its resting height when the hand opens
-_HU_RIM_CLEAR_M = 0.025  # a carried object's bottom above the box rim / tray handles
+# How far a held object creeps towards the thumb (along the palm normal) by the time it is put
+# down, per object (bread, carton), m: placing targets p1 that much back towards the palm.
+_HU_CREEP_M = np.array([0.04, 0.01], np.float32)
+_HU_CREEP_FWD_M = np.array([0.015, 0.0], np.float32)  # and forward (along the fingers)
+
+
+def _hu_put(params, R_world, side, centre_world, off) -> jax.Array:
+  """``(3,)`` p1 that puts the held object ``choice[0]`` down centred on ``centre_world (3,)``."""
+  n = _pick([R_world[0, :, 0], R_world[1, :, 0]], side).at[2].set(0.0)
+  n = n / geometry.safe_norm(n, keepdims=True)  # safe: the palm normal is near horizontal
+  a = _pick([R_world[0, :, 2], R_world[1, :, 2]], side).at[2].set(0.0)
+  a = a / geometry.safe_norm(a, keepdims=True)  # safe: the fingers point near horizontally
+  return (centre_world + off - jnp.asarray(_HU_CREEP_M)[params.choice[0]] * n
+          - jnp.asarray(_HU_CREEP_FWD_M)[params.choice[0]] * a)
+_HU_RIM_CLEAR_M = 0.05  # a carried object's bottom above the box rim / tray handles
 
 
 def _hu_carry_z(scene, qpos, obj_index, top_z, offset) -> jax.Array:
@@ -375,9 +392,9 @@ def plan_object_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted
   box = st.object_poses(qpos)[st.object_index("box")]
   rim_z = box[2] + st.obj_wall_top_z[st.object_index("box")]
   carry_z = _hu_carry_z(scene, qpos, params.choice[0], rim_z, off)
-  place = box[:3].at[2].set(_hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "box"))
-                            + _HU_RELEASE_DZ_M) + off
-  g = _hu_hold_gamma(params)
+  place = _hu_put(params, R_world, side, box[:3].at[2].set(
+      _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "box")) + _HU_RELEASE_DZ_M), off)
+  g = _HU_HOLD_GAMMA
   seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g)
   return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
 
@@ -394,11 +411,75 @@ def plan_tray_to_plate(scene, task, params, p1_world, R_world, qpos) -> scripted
   handle_top_z = tray[2] + st.obj_half[st.object_index("tray"), 2]
   carry_z = _hu_carry_z(scene, qpos, params.choice[0], handle_top_z, off)
   plate = st.object_poses(qpos)[st.object_index("plate")]
-  place = plate[:3].at[2].set(_hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "plate"))
-                              + _HU_RELEASE_DZ_M) + off
-  g = _hu_hold_gamma(params)
+  place = _hu_put(params, R_world, side, plate[:3].at[2].set(
+      _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "plate")) + _HU_RELEASE_DZ_M), off)
+  g = _HU_HOLD_GAMMA
   seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g)
   return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
+
+
+# handover_object: GR1's two hands cannot both close round a 4 cm object at once (each hand's thumb
+# sits on the side the other hand's fingers need, and the carton is too short to take by two
+# heights), so the giver sets the object down upright on the table at the midline, lets go and
+# withdraws, and the receiver picks it up there. The set-down spot (world xy) lies in front of the
+# tray (the layout moves the tray back for this task), where both hands reach.
+_HU_HANDOVER_XY_M = (0.10, 0.0)
+_HU_BACK_OFF_M = 0.06  # the giver's opened hand is first drawn back this far along its fingers (lifted or moved sideways it drags the object over)
+# Where the object's centre ends up, relative to the giver's p1 minus its grasp offset, once set
+# down and released, per object (bread, carton): along the giver's palm normal (towards the
+# midline: the loaf creeps that way in the hand) and world x (it slides back a little as the hand opens).
+_HU_HANDOVER_CREEP_M = np.array([[0.045, -0.012], [-0.008, -0.012]], np.float32)
+
+
+def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The giver (``choice[1]``) picks the object, sets it down at the midline spot and withdraws
+  home; the receiver then picks it up there and lifts it."""
+  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
+  giver = params.choice[1]
+  recv = 1 - giver
+  g_hold = _HU_HOLD_GAMMA
+  off_g = _hu_grasp_offset(params, R_world, giver)
+  off_r = _hu_grasp_offset(params, R_world, recv)
+  st = scene.static
+  rest_z = _hu_rest_z(scene, params.choice[0], st.table_top_z)
+  spot = jnp.array([_HU_HANDOVER_XY_M[0], _HU_HANDOVER_XY_M[1], 0.0]).at[2].set(rest_z)
+  # The giver's palm normal at the spot points across the midline (towards the receiver's side):
+  # the object, creeping that way in the hand, should end up on the midline.
+  n_g = _pick([R_world[0, :, 0], R_world[1, :, 0]], giver).at[2].set(0.0)
+  n_g = n_g / geometry.safe_norm(n_g, keepdims=True)  # safe: the palm normal is near horizontal
+  creep = jnp.asarray(_HU_HANDOVER_CREEP_M)[params.choice[0]]
+  put = spot - creep[0] * n_g + off_g + _HU_RELEASE_DZ_M * _E_Z
+  at_g = pos + off_g
+  carry_z = at_g[2] + 0.06
+  at_r = spot + creep[1] * _E_X + off_r  # where the set-down object ends up, plus the receiver's grasp offset
+  approach, closing = _hu_frames(R_world)
+  a_g = _pick([approach[0], approach[1]], giver).at[2].set(0.0)
+  back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
+  role = lambda v_g, v_r: (jnp.where(giver == 0, v_g, v_r), jnp.where(giver == 1, v_g, v_r))
+  home_g, home_r = p1_world[giver], p1_world[recv]
+  ph = _Phases(p1_world, R_world)
+  ph.add(1, approach=(approach[0], approach[1]), closing=(closing[0], closing[1]))
+  seq = [  # (steps, giver target, giver γ, receiver target, receiver γ, max step)
+      (24, at_g + _HU_ABOVE_M * _E_Z, 1.0, home_r, 1.0, 0.02),
+      (20, at_g, 1.0, home_r, 1.0, 0.02),
+      (20, at_g, g_hold, home_r, 1.0, _HU_SLOW_M),
+      (20, at_g.at[2].set(carry_z), g_hold, home_r, 1.0, _HU_SLOW_M),
+      (_HU_CARRY_STEPS, put.at[2].set(carry_z), g_hold, home_r, 1.0, _HU_CARRY_M),
+      (20, put, g_hold, home_r, 1.0, 0.008),
+      (15, put, 1.0, home_r, 1.0, 0.02),
+      (15, put + back_off, 1.0, home_r, 1.0, 0.01),  # drawn back out along the fingers
+      (15, put + back_off + 0.08 * _E_Z, 1.0, home_r, 1.0, 0.02),
+      (20, home_g, 1.0, home_r, 1.0, 0.02),
+      (25, home_g, 1.0, at_r + _HU_ABOVE_M * _E_Z, 1.0, 0.02),
+      (20, home_g, 1.0, at_r, 1.0, 0.02),
+      (20, home_g, 1.0, at_r, g_hold, _HU_SLOW_M),
+      (30, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M),
+      (10, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M),
+  ]
+  for steps, t_g, gam_g, t_r, gam_r, max_step in seq:
+    left, right = role(t_g, t_r)
+    ph.add(steps, left=left, right=right, gamma=role(gam_g, gam_r), max_step_m=max_step)
+  return _hu_script(ph)
 
 
 PLANS: dict[str, PlanFn] = {
@@ -409,6 +490,7 @@ PLANS: dict[str, PlanFn] = {
     "lift_object": plan_lift_object,
     "object_in_box": plan_object_in_box,
     "tray_to_plate": plan_tray_to_plate,
+    "handover_object": plan_handover_object,
 }
 _HUMANOID_TASKS = ("tray_to_plate", "lift_object", "object_in_box", "handover_object")
 FAMILIES: dict[str, tuple[str, ...]] = {

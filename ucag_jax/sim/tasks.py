@@ -829,18 +829,33 @@ _HU_PLATE_SHIFT_M = 0.055  # tray_to_plate: the plate this far further out (clea
 _HU_ON_TRAY_X_M = (-0.01, 0.01)  # tray_to_plate: the object's centre along the tray's body x, towards the plate
 
 
+_HU_HANDOVER_TRAY_BACK_M = 0.10  # handover_object: the tray this far back (world +x), clear of the midline spot
+_HU_HANDOVER_OTHER_Y_M = (0.15, 0.2)  # handover_object: |y| of the object not handed over (receiver's side)
+
+
+_HU_BOX_BACK_M = 0.03  # object_in_box: the box this far back (world +x), clear of the front row
+
+
 def _humanoid_layout(key, st, plate_side: jax.Array, obj0_side: jax.Array,
-                     on_tray: jax.Array | None = None) -> jax.Array:
+                     on_tray: jax.Array | None = None, handover: jax.Array | None = None,
+                     box_along_x: bool = False) -> jax.Array:
   """Tray in the middle; plate on ``plate_side`` (0 left), box opposite; the two objects in
   the front row, the first (bread) on ``obj0_side``, except object ``on_tray`` (if given),
   which starts on the tray: then the tray is :data:`_HU_TRAY_SHIFT_M` towards the plate and
   the object lies on the tray's plate half with its long axis along world x (the way the
-  bread lies in the front row), within reach of the hand on the plate's side."""
+  bread lies in the front row), within reach of the hand on the plate's side. With
+  ``handover`` (the object handed over, traced), the middle of the table in front of the tray
+  is kept clear for the set-down: the tray :data:`_HU_HANDOVER_TRAY_BACK_M` further back, the
+  other object at the far end of its side's front row. ``box_along_x`` (static): the box's long
+  side along world x (the way the loaf lies: it fits in along it with 2.5 cm to spare at each end,
+  across it only 0.5 cm), :data:`_HU_BOX_BACK_M` further back."""
   b = _LayoutBuilder(st)
   sides = [b.region("left"), b.region("right")]
   plate_region = _select(plate_side, sides)
   if on_tray is None:
-    b.on_table("tray", "centre", yaw=(np.pi / 2 - 0.05, np.pi / 2 + 0.05))
+    lo, hi = b.region("centre")
+    back = jnp.array([_HU_HANDOVER_TRAY_BACK_M if handover is not None else 0.0, 0.0], jnp.float32)
+    b.on_table("tray", (lo + back, hi + back), yaw=(np.pi / 2 - 0.05, np.pi / 2 + 0.05))
   else:
     lo, hi = b.region("centre")
     toward_y = jnp.where(plate_side == 0, 1.0, -1.0) * jnp.array([0.0, 1.0], jnp.float32)
@@ -848,10 +863,27 @@ def _humanoid_layout(key, st, plate_side: jax.Array, obj0_side: jax.Array,
     b.on_table("tray", (lo + shift, hi + shift), yaw=(np.pi / 2 - 0.05, np.pi / 2 + 0.05))
     plate_region = tuple(r + _HU_PLATE_SHIFT_M * toward_y for r in plate_region)
   b.on_table("plate", plate_region, yaw=_PLATE_YAW)
-  b.on_table("box", _select(1 - plate_side, sides), yaw=(np.pi / 2 - 0.1, np.pi / 2 + 0.1))
+  if box_along_x:
+    back = jnp.array([_HU_BOX_BACK_M, 0.0], jnp.float32)
+    box_lo, box_hi = _select(1 - plate_side, sides)
+    b.on_table("box", (box_lo + back, box_hi + back), yaw=(-0.1, 0.1))
+  else:
+    b.on_table("box", _select(1 - plate_side, sides), yaw=(np.pi / 2 - 0.1, np.pi / 2 + 0.1))
   front = [b.region("front_left"), b.region("front_right")]
-  b.on_table("bread", _select(obj0_side, front), yaw=_BREAD_YAW)
-  b.on_table("carton", _select(1 - obj0_side, front))
+  if handover is None:
+    b.on_table("bread", _select(obj0_side, front), yaw=_BREAD_YAW)
+    b.on_table("carton", _select(1 - obj0_side, front))
+  else:
+    (xl, _), (xh, _) = b.region("front_left")
+    y0, y1 = _HU_HANDOVER_OTHER_Y_M
+    far = [(jnp.array([xl, y0], jnp.float32), jnp.array([xh, y1], jnp.float32)),
+           (jnp.array([xl, -y1], jnp.float32), jnp.array([xh, -y0], jnp.float32))]
+    for k, (obj, side) in enumerate((("bread", obj0_side), ("carton", 1 - obj0_side))):
+      near_lo, near_hi = _select(side, front)
+      far_lo, far_hi = _select(side, far)
+      given = handover == k
+      kw = {"yaw": _BREAD_YAW} if obj == "bread" else {}
+      b.on_table(obj, (jnp.where(given, near_lo, far_lo), jnp.where(given, near_hi, far_hi)), **kw)
   support = None
   if on_tray is not None:
     # The chosen object rests on the tray instead, turned -90 deg to it (the tray lies across,
@@ -952,7 +984,7 @@ class ObjectInBox(Task):
   def _layout(self, key, st, choice):
     # The box on the object's side (the plate opposite): one hand reaches both.
     _, k = jax.random.split(key)
-    return _humanoid_layout(k, st, 1 - choice[1], _obj0_side(choice))
+    return _humanoid_layout(k, st, 1 - choice[1], _obj0_side(choice), box_along_x=True)
 
   def words(self, choice):
     return {"object": _HU_WORDS[_HU_OBJECTS[int(choice[0])]]}
@@ -978,7 +1010,7 @@ class HandoverObject(Task):
 
   def _layout(self, key, st, choice):
     k_plate, k = jax.random.split(key)
-    return _humanoid_layout(k, st, jax.random.randint(k_plate, (), 0, 2), _obj0_side(choice))
+    return _humanoid_layout(k, st, jax.random.randint(k_plate, (), 0, 2), _obj0_side(choice), handover=choice[0])
 
   def words(self, choice):
     side = SIDES[int(choice[1])]
