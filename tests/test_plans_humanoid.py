@@ -9,7 +9,7 @@ from ucag_jax.sim import envs
 from ucag_jax.sim import tasks
 
 # A seed each plan solves (success rates over 200 seeds: experiments/results/expert_success_humanoid_cpu.md).
-_SEEDS = {"lift_object": 0, "object_in_box": 0, "tray_to_plate": 1, "handover_object": 6}
+_SEEDS = {"lift_object": 0, "object_in_box": 0, "tray_to_plate": 1, "handover_object": 2}
 
 
 def test_every_humanoid_task_has_a_plan():

@@ -267,7 +267,8 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 
 # ---- humanoid (gr1) ---------------------------------------------------------------------------------
 # GR1's hands point forward with the palms facing each other (left palm -y, right palm +y); each
-# reaches (with that orientation) only to about y = +-0.05 (shoulder-roll limits), so every plan
+# reaches (with that orientation) across the midline by ~2 cm at most, and only at x >= 0.08 m
+# (shoulder-roll and elbow limits; near the body, x ~ 0, to about y = +-0.07), so every plan
 # works with the hand on the object's side, and the layouts (tasks._humanoid_layout) keep what a
 # task needs on that hand's side. The open thumb reaches ~4 cm off the fingers, 4-5 cm above p1,
 # the closed hand encloses ~3.5 cm; the carton (4 cm square) and the bread (4 cm wide, long axis
@@ -278,8 +279,10 @@ def plan_cubes_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.
 # level palm the closing fingers push the loaf away from under the thumb: bread 80 %).
 _HU_OBJECTS = ("bread", "carton")
 # p1 relative to the object's centre when closing, per object (bread, carton): along the left and
-# the right hand's frame x (m), then world up (m). Tuned on seeds 0-60 (the hands are not mirror images).
-_HU_GRASP = np.array([[0.005, 0.005, 0.0], [0.0, -0.005, 0.0]], np.float32)
+# the right hand's frame x (m), then world up (m) (the hands are not mirror images). The carton is
+# taken 1.5 cm above its centre: lower, it tips 15-30 deg in the hand as it is carried and falls over
+# when set down (tray_to_plate carton 48 % at its centre, 96 % here, seeds 0-99); the loaf 0.8 cm up.
+_HU_GRASP = np.array([[0.005, 0.005, 0.008], [0.0, -0.005, 0.015]], np.float32)
 _HU_TILT_RAD = 0.3  # palm normal below the horizontal while grasping (wrist roll limit 0.37 rad)
 _HU_ABOVE_M = 0.10  # approach height above the grasp point
 _HU_SLOW_M = 0.012  # p1 step clip while holding (m per control step)
@@ -287,17 +290,17 @@ _HU_CARRY_M = 0.02  # p1 step clip carrying sideways (fast: a slow carry lets th
 _HU_CARRY_STEPS = 20
 # Openness the hand closes to: the fingers stop on the object instead of pressing on. Fully closed
 # (γ = 0), the fingers' squeeze against the thumb tips the carton 35-50 deg in the hand and pushes
-# the loaf out (bread 88 %); at 0.5 both are held upright (lift_object seeds 0-199: 98 %).
+# the loaf out (bread 88 %); at 0.5 both are held upright (lift_object seeds 0-199: 97.5 %).
 _HU_HOLD_GAMMA = 0.5
 
 
-def _hu_frames(R_world: jax.Array) -> tuple[jax.Array, jax.Array]:
+def _hu_frames(R_world: jax.Array, tilt_rad=_HU_TILT_RAD) -> tuple[jax.Array, jax.Array]:
   """``approach (2, 3), closing (2, 3)`` of each hand while grasping (world): the palm normal
-  turned :data:`_HU_TILT_RAD` below the horizontal about the hand's forward axis, the approach
+  turned ``tilt_rad`` below the horizontal about the hand's forward axis, the approach
   (fingers forward) kept as at the start, made orthogonal to it."""
   x = R_world[:, :, 0].at[:, 2].set(0.0)
   x = x / geometry.safe_norm(x, axis=-1, keepdims=True)  # safe: the palm normal is near horizontal
-  closing = np.cos(_HU_TILT_RAD) * x - np.sin(_HU_TILT_RAD) * _E_Z
+  closing = jnp.cos(tilt_rad) * x - jnp.sin(tilt_rad) * _E_Z
   a = R_world[:, :, 2]
   a = a - jnp.sum(a * closing, axis=-1, keepdims=True) * closing
   return a / geometry.safe_norm(a, axis=-1, keepdims=True), closing
@@ -313,10 +316,10 @@ def _hu_one_hand(ph: _Phases, side, p1_world, R_world, seq) -> _Phases:
   """Phases in which the hand on ``side`` (traced) follows ``seq``, ``(steps, target (3,), γ,
   max_step_m)`` each, turned to its grasping frame (:func:`_hu_frames`); the other hand holds
   still, open, in its start pose."""
-  approach, closing = _hu_frames(R_world)
-  appr = _side_select(side, approach[side], R_world[0, :, 2], R_world[1, :, 2])
-  clos = _side_select(side, closing[side], R_world[0, :, 0], R_world[1, :, 0])
-  for steps, tgt, g, max_step in seq:
+  for steps, tgt, g, max_step, *tilt in seq:
+    approach, closing = _hu_frames(R_world, *tilt)
+    appr = _side_select(side, approach[side], R_world[0, :, 2], R_world[1, :, 2])
+    clos = _side_select(side, closing[side], R_world[0, :, 0], R_world[1, :, 0])
     left, right = _side_select(side, tgt, p1_world[0], p1_world[1])
     ph.add(steps, left=left, right=right, gamma=_side_select(side, g, 1.0, 1.0), approach=appr, closing=clos,
            max_step_m=max_step)
@@ -329,12 +332,12 @@ def _hu_pick(at: jax.Array, lift_to, g) -> list:
           (30, at.at[2].set(lift_to), g, _HU_SLOW_M)]
 
 
-def _hu_place(at: jax.Array, place: jax.Array, carry_z, g) -> list:
+def _hu_place(at: jax.Array, place: jax.Array, carry_z, g, tilt=_HU_TILT_RAD) -> list:
   """Carry the held object from its pick (p1 at ``at``, already up at ``carry_z``) over ``place``
   (p1 there at release), down, open, up."""
-  over = place.at[2].set(carry_z)
-  return [(_HU_CARRY_STEPS, over, g, _HU_CARRY_M), (20, place, g, 0.008), (15, place, 1.0, 0.02),
-          (20, place + 0.10 * _E_Z, 1.0, 0.02)]
+  over, t = place.at[2].set(carry_z), tilt
+  return [(_HU_CARRY_STEPS, over, g, _HU_CARRY_M, t), (20, place, g, 0.008, t), (15, place, 1.0, 0.02, t),
+          (20, place + 0.10 * _E_Z, 1.0, 0.02, t)]
 
 
 def _hu_script(ph: _Phases) -> scripted.Script:
@@ -357,6 +360,9 @@ _HU_RELEASE_DZ_M = 0.008  # a placed object's centre above its resting height wh
 # down, per object (bread, carton), m: placing targets p1 that much back towards the palm.
 _HU_CREEP_M = np.array([0.04, 0.01], np.float32)
 _HU_CREEP_FWD_M = np.array([0.015, 0.0], np.float32)  # and forward (along the fingers)
+# Palm tilt (rad) while carrying and placing, per object (bread, carton): less than while grasping
+# (a held object tips less; object_in_box bread 18/23 with 0.3, 21/23 with 0.15, seeds 0-49).
+_HU_PLACE_TILT_RAD = np.array([0.15, 0.1], np.float32)
 
 
 def _hu_put(params, R_world, side, centre_world, off) -> jax.Array:
@@ -367,6 +373,8 @@ def _hu_put(params, R_world, side, centre_world, off) -> jax.Array:
   a = a / geometry.safe_norm(a, keepdims=True)  # safe: the fingers point near horizontally
   return (centre_world + off - jnp.asarray(_HU_CREEP_M)[params.choice[0]] * n
           - jnp.asarray(_HU_CREEP_FWD_M)[params.choice[0]] * a)
+
+
 _HU_RIM_CLEAR_M = 0.05  # a carried object's bottom above the box rim / tray handles
 
 
@@ -395,7 +403,8 @@ def plan_object_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted
   place = _hu_put(params, R_world, side, box[:3].at[2].set(
       _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "box")) + _HU_RELEASE_DZ_M), off)
   g = _HU_HOLD_GAMMA
-  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g)
+  tilt = jnp.asarray(_HU_PLACE_TILT_RAD)[params.choice[0]]
+  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g, tilt)
   return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
 
 
@@ -414,7 +423,8 @@ def plan_tray_to_plate(scene, task, params, p1_world, R_world, qpos) -> scripted
   place = _hu_put(params, R_world, side, plate[:3].at[2].set(
       _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "plate")) + _HU_RELEASE_DZ_M), off)
   g = _HU_HOLD_GAMMA
-  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g)
+  tilt = jnp.asarray(_HU_PLACE_TILT_RAD)[params.choice[0]]
+  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g, tilt)
   return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
 
 
