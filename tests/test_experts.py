@@ -16,20 +16,21 @@ SEEDS = [0, 1, 2, 3]
 S = 16  # image side (px): small, the tests read geometry
 
 
-@pytest.fixture(scope="module")
-def panda_pick():
-  env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
+def _pick_cube_run(embodiment: str):
+  env = envs.Env(embodiment, tasks.get_task("pick_cube"), backend="c", image_size=S)
   expert = experts.Expert(env)
   result = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert)
   return env, expert, result
+
+
+@pytest.fixture(scope="module")
+def panda_pick():
+  return _pick_cube_run("panda")
 
 
 @pytest.fixture(scope="module")
 def hand_pick():
-  env = envs.Env("human_hand", tasks.get_task("pick_cube"), backend="c", image_size=S)
-  expert = experts.Expert(env)
-  result = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert)
-  return env, expert, result
+  return _pick_cube_run("human_hand")
 
 
 # ---- registry ---------------------------------------------------------------------------------
