@@ -104,6 +104,13 @@ def _stats_path(root: pathlib.Path, shard: str) -> pathlib.Path:
   return root / "stats" / f"{shard}.json"
 
 
+def _shard_done(root: pathlib.Path, shard: str) -> bool:
+  """The shard is complete on disk, or was given up on (no episode stored) with its statistics saved."""
+  from ucag_jax.data import store
+  sp = _stats_path(root, shard)
+  return sp.exists() and (store.shard_complete(root, shard) or json.loads(sp.read_text())["stored"] == 0)
+
+
 def _write_json_atomic(path: pathlib.Path, obj) -> None:
   path.parent.mkdir(parents=True, exist_ok=True)
   tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
@@ -148,7 +155,6 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   ``part=(i, n)``: only the i-th of n contiguous blocks of the shards (parallel generators).
   """
   from tqdm import tqdm
-  from ucag_jax.data import store
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
   n = max(1, int(round(episodes * scale)))
@@ -159,9 +165,8 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
   for job in bar:
     bar.set_postfix_str(job.shard)
-    sp = _stats_path(root, job.shard)
-    if sp.exists() and (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
-      all_stats.append(json.loads(sp.read_text()))  # resumed: complete on disk
+    if _shard_done(root, job.shard):
+      all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))  # resumed: complete on disk
       continue
     all_stats.append(run_job(job, root, backend, image_size, envs_cache))
   return all_stats
@@ -193,14 +198,12 @@ def on_disk(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIME
             episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
             tasks=None) -> tuple[list[dict], list[str]]:
   """The statistics of the mixture's shards that are complete on disk, and the names of those that are not."""
-  from ucag_jax.data import store
   root = pathlib.Path(root)
   n = max(1, int(round(episodes * scale)))
   stats, missing = [], []
   for job in plan_jobs(embodiments, n, per_shard, tasks):
-    sp = _stats_path(root, job.shard)
-    if sp.exists() and (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
-      stats.append(json.loads(sp.read_text()))
+    if _shard_done(root, job.shard):
+      stats.append(json.loads(_stats_path(root, job.shard).read_text()))
     else:
       missing.append(job.shard)
   return stats, missing
@@ -210,14 +213,7 @@ def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBO
                 episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
                 tasks=None) -> bool:
   """Every shard of the mixture is on disk (or was given up on, with its statistics saved)."""
-  from ucag_jax.data import store
-  root = pathlib.Path(root)
-  n = max(1, int(round(episodes * scale)))
-  for job in plan_jobs(embodiments, n, per_shard, tasks):
-    sp = _stats_path(root, job.shard)
-    if not sp.exists() or not (store.shard_complete(root, job.shard) or json.loads(sp.read_text())["stored"] == 0):
-      return False
-  return True
+  return not on_disk(root, embodiments, episodes, per_shard, scale, tasks)[1]
 
 
 def ensure_default(root: str | os.PathLike = DEFAULT_ROOT, **kw) -> pathlib.Path:

@@ -60,7 +60,8 @@ class ParallelLoader:
 
   Attributes:
     local: an in-process ``Loader`` over the same data (index, statistics,
-      ``n_episodes``; also serves any step asked for out of order).
+      ``n_episodes``); a step asked for out of order drops what was scheduled
+      and is built by the workers like any other.
   """
 
   def __init__(self, root: str | Sequence[str], cfg: loader_lib.LoaderConfig | None = None, seed: int = 0,
