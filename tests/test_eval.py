@@ -96,6 +96,16 @@ def test_wilson_against_hand_computed():
   assert lo == 0.0 and hi == pytest.approx(3.8415 / 4.8415, abs=1e-4)
   lo, hi = report.wilson(10, 10)
   assert hi == pytest.approx(1.0) and lo == pytest.approx(0.7225, abs=1e-4)
+  for n in (1, 7, 50, 200):  # the near end is the rate itself at 0 and n successes (no -1e-17)
+    assert report.wilson(0, n)[0] == 0.0 and report.wilson(n, n)[1] == 1.0
+
+
+def test_bar_plot_at_zero_and_full_success(tmp_path):
+  """0/50 and 50/50 items plot (a rounding-negative error bar once crashed the report)."""
+  rows = [report.Row(suite="s", family="none", embodiment="panda", task=t, episodes=50, successes=k)
+          for t, k in (("a", 0), ("b", 50), ("c", 17))]
+  path = report.bar_plot(rows, str(tmp_path / "success.png"))
+  assert os.path.getsize(path) > 0
 
 
 def test_parts_merge_into_the_suites_order(tmp_path):

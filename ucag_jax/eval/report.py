@@ -27,7 +27,10 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
   den = 1.0 + z * z / n
   centre = (p + z * z / (2 * n)) / den
   half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-  return max(0.0, centre - half), min(1.0, centre + half)
+  # At 0 or n successes the near end is exactly the rate (centre - half rounds to a few 1e-17).
+  lo = 0.0 if successes <= 0 else max(0.0, centre - half)
+  hi = 1.0 if successes >= n else min(1.0, centre + half)
+  return lo, hi
 
 
 @dataclasses.dataclass
@@ -92,7 +95,8 @@ def bar_plot(rows, path: str) -> str:
   labels = [f"{r.suite}:{r.task}" + ("" if r.family == "none" else f"+{r.family}") for r in rows]
   rate = np.array([100 * r.rate for r in rows])
   ci = np.array([wilson(r.successes, r.episodes) for r in rows]).reshape(-1, 2) * 100
-  err = np.stack([rate - ci[:, 0], ci[:, 1] - rate]) if len(rows) else None
+  # Clipped at 0: at 0 % or 100 % the interval's near end equals the rate up to rounding.
+  err = np.clip(np.stack([rate - ci[:, 0], ci[:, 1] - rate]), 0.0, None) if len(rows) else None
   fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(rows) + 2), 4))
   ax.bar(np.arange(len(rows)), rate, yerr=err, capsize=2, color="#4c72b0")
   ax.set_xticks(np.arange(len(rows)), labels, rotation=75, ha="right", fontsize=7)
