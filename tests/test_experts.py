@@ -53,6 +53,12 @@ def test_unknown_task_or_family_gives_a_clear_error():
     experts.Expert(envs.Env("panda", tasks.get_task("lift_tray"), backend="c", image_size=8))
 
 
+def test_replan_phase_is_validated():
+  with pytest.raises(ValueError, match="replan_phase must be >= 1"):
+    experts.register("pick_cube", "humanoid", replan_phase=0)
+  assert experts.get_replan_phase("pick_cube", "panda") is None
+
+
 def test_registering_a_task_twice_raises():
   with pytest.raises(ValueError, match="already registered"):
     experts.register("pick_cube", "single_arm")(lambda *a: None)

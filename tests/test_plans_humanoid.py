@@ -1,6 +1,8 @@
 """Humanoid (gr1) expert plans: every humanoid task has one, and it solves a fixed seed in C MuJoCo
 (real contacts: a friction grasp, nothing teleported), with the task's own success check."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -28,3 +30,38 @@ def test_gr1_plan_solves_a_fixed_seed(name):
   state = env.reset_batch(experts.seed_keys(seeds))
   scripts = experts.Expert(env).scripts(state, env.observe(state))
   assert int(res.n_steps[0]) < int(np.asarray(scripts.phase_end)[0, -1])
+
+
+def test_handover_receiver_is_replanned_on_where_the_object_lies():
+  """The receiver's phases (from ``replan_phase`` on) follow the object's pose at the re-plan; the
+  giver's phases and everything before stay as first planned."""
+  env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
+  expert = experts.Expert(env)
+  k = expert.replan_phase
+  assert k == experts.get_replan_phase("handover_object", "gr1") and k is not None
+  seeds = np.array([_SEEDS["handover_object"]])
+  state = env.reset_batch(experts.seed_keys(seeds))
+  obs = env.observe(state)
+  first = expert.scripts(state, obs)
+  assert expert.replan_step(first) == int(np.asarray(first.phase_end)[0, k - 1])
+  p1, R = expert.controller.anchors(state, obs)[1], np.asarray(obs.R_world)
+  giver = int(np.asarray(state.task.choice)[0, 1])
+  recv = 1 - giver
+  name = ("bread", "carton")[int(np.asarray(state.task.choice)[0, 0])]
+  adr = env.scene.static.object_qpos_adr[env.scene.static.object_index(name)]
+
+  def replanned_with_object_at(xy):
+    q = np.array(state.qpos)
+    q[0, adr:adr + 2] = xy
+    return expert.replan(first, dataclasses.replace(state, qpos=q), p1, R)
+
+  a = replanned_with_object_at((0.10, 0.01))
+  b = replanned_with_object_at((0.12, -0.02))
+  ta, tb, t0 = (np.asarray(s.target_world)[0] for s in (a, b, first))
+  np.testing.assert_array_equal(ta[:k], t0[:k])  # what has happened is kept
+  np.testing.assert_array_equal(ta[k:, giver], tb[k:, giver])
+  np.testing.assert_allclose(tb[k:, recv, :2] - ta[k:, recv, :2], np.broadcast_to([0.02, -0.03], (len(ta) - k, 2)),
+                             atol=1e-6)
+  # The object still on the giver's side (the start state): the plan is unchanged.
+  same = expert.replan(first, state, p1, R)
+  np.testing.assert_allclose(np.asarray(same.target_world)[0], t0, atol=1e-6)

@@ -30,7 +30,8 @@ Episode end. An episode ends once the task's success check (``EnvState.success``
 has held for ``settle_steps`` consecutive control steps while the plan's last
 phase is in force (so a place ends after the release, not when the cube first
 touches the plate), or at ``phase_end[-1]``. It is a success if the check holds
-at its end. :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
+at its end. A plan registered with a ``replan_phase`` is planned again when
+that phase begins (:meth:`Expert.replan`). :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
 successful environments into schema-valid episodes (failures are counted, not
 stored).
 
@@ -72,6 +73,8 @@ DEFAULT_SETTLE_STEPS = 5
 PlanFn = Callable[..., scripted.Script]
 
 _PLANS: dict[tuple[str, str], PlanFn] = {}
+#: (task, family) -> the phase from which the plan is re-planned on the state of that moment.
+_REPLAN: dict[tuple[str, str], int] = {}
 #: Modules whose import registers the built-in plans (loaded on first lookup).
 _BUILTIN_PLAN_MODULES = ("ucag_jax.data.plans_single_arm", "ucag_jax.data.plans_bimanual")
 
@@ -89,7 +92,8 @@ def _families(families: str | Sequence[str]) -> tuple[str, ...]:
   return fams
 
 
-def register(task_name: str, families: str | Sequence[str]) -> Callable[[PlanFn], PlanFn]:
+def register(task_name: str, families: str | Sequence[str], *,
+             replan_phase: int | None = None) -> Callable[[PlanFn], PlanFn]:
   """Decorator: ``plan_fn`` is the expert plan of ``task_name`` on these embodiment families.
 
   Args:
@@ -97,10 +101,17 @@ def register(task_name: str, families: str | Sequence[str]) -> Callable[[PlanFn]
     families: one family or several (``"single_arm"``, ``"bimanual"``,
       ``"humanoid"``, ``"human_hand"``); registering a (task, family) pair twice
       raises.
+    replan_phase: static; when phase ``replan_phase`` begins, the plan is called
+      again with the start anchors and the object poses of that moment, and
+      its phases from ``replan_phase`` on replace the old ones (what has
+      happened stays; see :meth:`Expert.replan`). For a second stage that
+      depends on where the first one left an object. None: planned once.
   """
   from ucag_jax.sim import tasks
   tasks.get_task(task_name)  # raises for unknown tasks, listing the known ones
   fams = _families(families)
+  if replan_phase is not None and int(replan_phase) < 1:
+    raise ValueError(f"replan_phase must be >= 1 (phase 0 is the first plan), got {replan_phase}")
 
   def deco(fn: PlanFn) -> PlanFn:
     for f in fams:
@@ -108,6 +119,10 @@ def register(task_name: str, families: str | Sequence[str]) -> Callable[[PlanFn]
         raise ValueError(f"an expert plan for task {task_name!r} on family {f!r} is already registered "
                          f"({_PLANS[(task_name, f)].__module__}.{_PLANS[(task_name, f)].__name__})")
       _PLANS[(task_name, f)] = fn
+      if replan_phase is None:
+        _REPLAN.pop((task_name, f), None)
+      else:
+        _REPLAN[(task_name, f)] = int(replan_phase)
     return fn
 
   return deco
@@ -144,6 +159,12 @@ def get_plan(task_name: str, embodiment: str) -> PlanFn:
     have = sorted(t for t, f in _PLANS if f == family)
     raise KeyError(f"no expert plan for task {task_name!r} on {embodiment!r} (family {family!r}); "
                    f"plans for that family: {have}") from None
+
+
+def get_replan_phase(task_name: str, embodiment: str) -> int | None:
+  """The ``replan_phase`` the plan of ``task_name`` on ``embodiment`` was registered with (None: none)."""
+  get_plan(task_name, embodiment)  # raises for a missing plan
+  return _REPLAN.get((task_name, embodiments.get(embodiment).family))
 
 
 # ---- building scripts ----------------------------------------------------------------------------------
@@ -251,6 +272,7 @@ class Expert:
     self.task = env.task
     self.embodiment = self.scene.embodiment
     self.plan_fn = get_plan(self.task.name, self.embodiment)
+    self.replan_phase = get_replan_phase(self.task.name, self.embodiment)
     self.settle_steps = int(settle_steps)
     self.is_hand = self.scene.family == "human_hand"
     # The controller's own ArmPlans only set defaults the expert's scripts override.
@@ -258,6 +280,7 @@ class Expert:
     self.controller = scripted.Controller(env, view=view, plans=plans)
     scene, task, plan_fn = self.scene, self.task, self.plan_fn
     self._plan = jax.jit(jax.vmap(lambda params, p1, R, q: plan_fn(scene, task, params, p1, R, q)))
+    self._splice = jax.jit(_splice_from, static_argnums=2)
     emb = embodiments.get(self.embodiment)
     self.arm_valid = np.arange(2) < len(emb.manipulators)
     self._kp = None
@@ -270,6 +293,33 @@ class Expert:
     _, p1 = self.controller.anchors(state, obs)
     return self._plan(state.task, p1, jnp.asarray(obs.R_world), jnp.asarray(state.qpos))
 
+  def replan_step(self, scripts: scripted.Script) -> int | None:
+    """The control step at which :meth:`replan` is due (the start of phase ``replan_phase``), or None."""
+    if self.replan_phase is None:
+      return None
+    ends = np.asarray(scripts.phase_end)
+    if self.replan_phase >= ends.shape[-1]:
+      raise ValueError(f"replan_phase {self.replan_phase} of {self.task.name!r} on {self.embodiment!r}: its plan "
+                       f"has only {ends.shape[-1]} phases")
+    at = ends[..., self.replan_phase - 1].reshape(-1)
+    if (at != at[0]).any():
+      raise ValueError("a re-planned task needs the same phase lengths in every environment")
+    return int(at[0])
+
+  def replan(self, scripts: scripted.Script, state, p1_start: jax.Array, R_start: jax.Array) -> scripted.Script:
+    """``scripts`` with phases from ``replan_phase`` on planned again on ``state``'s object poses.
+
+    Args:
+      scripts: the batch's current scripts (leading B).
+      state: the batch's ``EnvState`` now (its ``qpos`` gives the object poses).
+      p1_start: ``(B, 2, 3)`` the grasp anchors the first plan was made with (world, m).
+      R_start: ``(B, 2, 3, 3)`` the manipulator frames it was made with.
+    """
+    if self.replan_phase is None:
+      return scripts
+    new = self._plan(state.task, jnp.asarray(p1_start), jnp.asarray(R_start), jnp.asarray(state.qpos))
+    return self._splice(scripts, new, self.replan_phase)
+
   def step(self, scripts: scripted.Script, state, obs, t: int):
     """One control step of every environment; returns the next ``EnvState``."""
     return self.controller.step(scripts, state, obs, t)
@@ -279,6 +329,20 @@ class Expert:
     if self._kp is None:
       raise ValueError(f"{self.embodiment!r} has no hand keypoints")
     return np.asarray(self._kp(jnp.asarray(qpos)))
+
+
+def _splice_from(old: scripted.Script, new: scripted.Script, phase: int) -> scripted.Script:
+  """``old``'s phases before ``phase`` and ``new``'s from it on (batched scripts, phase axis 1)."""
+  def pick(a, b):
+    if a is None:
+      return None
+    if a.ndim < 2 or a.shape[1] != old.phase_end.shape[1]:  # not per phase (active, yaw targets): the new plan's
+      return b
+    keep = (jnp.arange(a.shape[1]) < phase).reshape((1, -1) + (1,) * (a.ndim - 2))
+    return jnp.where(keep, a, b)
+  fields = {f.name: pick(getattr(old, f.name), getattr(new, f.name)) for f in dataclasses.fields(old)
+            if f.name not in ("phase_end", "track_p0")}
+  return dataclasses.replace(old, **fields)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -347,6 +411,8 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
   state = env.reset_batch(keys)
   obs = env.observe(state)
   scripts = expert.scripts(state, obs)
+  p1_start, R_start = expert.controller.anchors(state, obs)[1], jnp.asarray(obs.R_world)
+  replan_at = expert.replan_step(scripts)
   phase_end = np.asarray(scripts.phase_end)
   n_max = int(phase_end[:, -1].max())
   last_start = phase_end[:, -2] if phase_end.shape[1] > 1 else np.zeros(B, np.int64)
@@ -370,6 +436,8 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
 
   snapshot(state, obs)
   for t in range(n_max):
+    if t == replan_at:
+      scripts = expert.replan(scripts, state, p1_start, R_start)
     state = expert.step(scripts, state, obs, t)
     obs = env.observe(state)
     snapshot(state, obs)

@@ -31,7 +31,8 @@ the object with the palm tilted down (see the section's comment):
 * ``object_in_box``: picks it, carries it over the box (on the same side) and lets it down;
 * ``tray_to_plate``: picks it off the plate-side half of the tray, puts it on the plate;
 * ``handover_object``: the giver sets the object down at the midline and withdraws, the
-  receiver picks it up there (the two hands cannot both close round it at once).
+  receiver picks it up there (the two hands cannot both close round it at once); the
+  receiver's phases are re-planned on where the object came to rest (``replan_phase``).
 
 Success rates: ``experiments/results/expert_success_humanoid_cpu.md``.
 
@@ -439,6 +440,8 @@ _HU_BACK_OFF_M = 0.06  # the giver's opened hand is first drawn back this far al
 # down and released, per object (bread, carton): along the giver's palm normal (towards the
 # midline: the loaf creeps that way in the hand) and world x (it slides back a little as the hand opens).
 _HU_HANDOVER_CREEP_M = np.array([[0.045, -0.012], [-0.008, -0.012]], np.float32)
+_HU_HANDOVER_NEAR_M = 0.06  # an object this close (xy) to the spot has been set down there
+_HU_HANDOVER_REPLAN_PHASE = 11  # the receiver's first phase: re-planned on where the object came to rest
 
 
 def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -461,7 +464,12 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   put = spot - creep[0] * n_g + off_g + _HU_RELEASE_DZ_M * _E_Z
   at_g = pos + off_g
   carry_z = at_g[2] + 0.06
-  at_r = spot + creep[1] * _E_X + off_r  # where the set-down object ends up, plus the receiver's grasp offset
+  # The receiver grasps the object where it lies once it is down at the spot (the re-plan at
+  # phase _HU_HANDOVER_REPLAN_PHASE sees it there); the first plan, made while the object is still
+  # on the giver's side, aims at where it is expected to come to rest.
+  expected = spot + creep[1] * _E_X
+  down = jnp.linalg.norm((pos - spot)[:2]) < _HU_HANDOVER_NEAR_M
+  at_r = jnp.where(down, pos.at[2].set(rest_z), expected) + off_r
   approach, closing = _hu_frames(R_world)
   a_g = _pick([approach[0], approach[1]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
@@ -506,5 +514,7 @@ _HUMANOID_TASKS = ("tray_to_plate", "lift_object", "object_in_box", "handover_ob
 FAMILIES: dict[str, tuple[str, ...]] = {
     name: ("humanoid",) if name in _HUMANOID_TASKS else ("bimanual",) for name in PLANS}
 
+REPLAN_PHASE: dict[str, int] = {"handover_object": _HU_HANDOVER_REPLAN_PHASE}
+
 for _name, _fn in PLANS.items():
-  experts.register(_name, FAMILIES[_name])(_fn)
+  experts.register(_name, FAMILIES[_name], replan_phase=REPLAN_PHASE.get(_name))(_fn)

@@ -83,8 +83,10 @@ class LearnedPolicy:
 class OraclePolicy:
   """The scripted expert through the same loop (k = 1).
 
-  Its scripts are planned once from the start state (as the data generator
-  does); each step's command is the expert controller's
+  Its scripts are planned once from the start state; a plan registered with
+  a ``replan_phase`` (gr1 ``handover_object``) is re-planned by the data
+  generator (:func:`ucag_jax.data.experts.run`) but not here, so the oracle
+  runs its first plan to the end. Each step's command is the expert controller's
   (:func:`ucag_jax.sim.scripted.robot_command`).
 
   Raises:
