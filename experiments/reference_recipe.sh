@@ -6,7 +6,8 @@
 #             experiments/bench_eval.py (the MJX closed loop), on the GPU and the last 4 cores while the
 #             generators run, each capped at BENCH_LIMIT_S
 #   train  -> stages 1-3 of CONFIG; each stage's steps = its time budget (T1/T2/T3 s) x the measured
-#             rate (min of the train step and the loader with WORKERS processes) / batch
+#             train-step rate / batch (LOADER_BOUND=1: the min of that and the WORKERS-process loader's
+#             benchmark), each stage stopped by time_limit_s = 2 x budget + 60 s at the latest
 #   export -> $R/reference.npz (bfloat16 params, python -m ucag_jax.train.export)
 #   eval   -> every suite in full (50 episodes an item) on the C backend with the policy on the GPU,
 #             EVAL_PARTS processes (python -m ucag_jax.eval --part I/N), then --merge
@@ -26,7 +27,7 @@ EPISODES=${EPISODES:-20}
 PER_SHARD=${PER_SHARD:-5}
 LANES=${LANES:-6}
 GEN_LIMIT_S=${GEN_LIMIT_S:-300}
-BENCH_LIMIT_S=${BENCH_LIMIT_S:-290}
+BENCH_LIMIT_S=${BENCH_LIMIT_S:-420}  # the base train step compiled in 232 s on the H200 run
 CONFIG=${CONFIG:-base}
 BATCH=${BATCH:-128}
 BATCH2=${BATCH2:-256}
@@ -94,9 +95,14 @@ def load(name):
   return json.load(open(p)) if os.path.exists(p) else {}
 comp = {row["stage"]: row["samples_s"] for row in load("bench_train.json").get("rows", [])}
 feed = load("bench_loader.json").get("loader_samples_s", {}).get(f"{w} workers", 500.0)
+# The loader's short benchmark understates the workers in training (H200 run of 2026-12-13: 525
+# samples/s benchmarked, ~5,600 in log.csv), so it bounds the steps only with LOADER_BOUND=1;
+# time_limit_s guards each stage either way. A stage the benchmark did not reach uses stage 1's rate.
+bound = os.environ.get("LOADER_BOUND", "0") == "1"
 out = []
 for stage, t, batch in ((1, t1, b), (2, t2, b2), (3, t3, b)):
-  rate = 0.8 * min(comp.get(stage, 1e9), feed)  # 20 % margin: logging, checkpoints, the first steps
+  step_rate = comp.get(stage, comp.get(1, 500.0))
+  rate = 0.8 * (min(step_rate, feed) if bound else step_rate)  # 20 % margin: logging, checkpoints, the first steps
   out.append(max(50, int(t * rate / batch)))
 print(*out)
 EOF
