@@ -64,6 +64,22 @@ def test_registering_a_task_twice_raises():
     experts.register("pick_cube", "single_arm")(lambda *a: None)
 
 
+def test_splice_keeps_the_phases_before_the_replan():
+  """Two phases, two manipulators: per-phase fields are spliced along the phase axis only (the
+  per-manipulator yaw targets, also of length 2, are the new plan's whole)."""
+  def batched(target, gamma, yaw):
+    s = experts.script_from_phases([experts.Phase(jnp.full(3, target), gamma, 4),
+                                    experts.Phase(jnp.full(3, target + 1.0), gamma, 6)],
+                                   yaw_target_rad=jnp.array([yaw, yaw + 1.0]))
+    return jax.tree_util.tree_map(lambda x: x[None], s)
+  old, new = batched(0.0, 1.0, 0.1), batched(10.0, 0.0, 0.5)
+  out = experts._splice_from(old, new, 1)
+  np.testing.assert_allclose(out.target_world[0, :, 0, 0], [0.0, 11.0])
+  np.testing.assert_allclose(out.gamma[0, :, 0], [1.0, 0.0])
+  np.testing.assert_allclose(out.yaw_target_rad[0], [0.5, 1.5])
+  np.testing.assert_array_equal(out.phase_end, old.phase_end)
+
+
 def test_script_from_phases_shapes_and_errors():
   p = jnp.array([0.1, 0.2, 0.9])
   script = experts.script_from_phases([experts.Phase(p, 1.0, 5, align=(True, False)),

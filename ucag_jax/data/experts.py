@@ -331,17 +331,20 @@ class Expert:
     return np.asarray(self._kp(jnp.asarray(qpos)))
 
 
+#: The :class:`~ucag_jax.sim.scripted.Script` fields with a phase axis (axis 1 when batched).
+_PER_PHASE_FIELDS = ("target_world", "gamma", "align", "max_step_m", "hinge_rad", "approach_world", "closing_world")
+
+
 def _splice_from(old: scripted.Script, new: scripted.Script, phase: int) -> scripted.Script:
-  """``old``'s phases before ``phase`` and ``new``'s from it on (batched scripts, phase axis 1)."""
+  """``old``'s phases before ``phase`` and ``new``'s from it on (batched scripts, phase axis 1); the
+  per-script fields (``active``, yaw targets and periods) are ``new``'s, ``phase_end`` is shared."""
   def pick(a, b):
     if a is None:
       return None
-    if a.ndim < 2 or a.shape[1] != old.phase_end.shape[1]:  # not per phase (active, yaw targets): the new plan's
-      return b
     keep = (jnp.arange(a.shape[1]) < phase).reshape((1, -1) + (1,) * (a.ndim - 2))
     return jnp.where(keep, a, b)
-  fields = {f.name: pick(getattr(old, f.name), getattr(new, f.name)) for f in dataclasses.fields(old)
-            if f.name not in ("phase_end", "track_p0")}
+  fields = {name: pick(getattr(old, name), getattr(new, name)) for name in _PER_PHASE_FIELDS}
+  fields.update(active=new.active, yaw_target_rad=new.yaw_target_rad, yaw_period_rad=new.yaw_period_rad)
   return dataclasses.replace(old, **fields)
 
 
@@ -411,7 +414,7 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
   state = env.reset_batch(keys)
   obs = env.observe(state)
   scripts = expert.scripts(state, obs)
-  p1_start, R_start = expert.controller.anchors(state, obs)[1], jnp.asarray(obs.R_world)
+  p1_start, R_start = expert.controller.anchors(state, obs)[1], jnp.asarray(obs.R_world)  # what the plan saw
   replan_at = expert.replan_step(scripts)
   phase_end = np.asarray(scripts.phase_end)
   n_max = int(phase_end[:, -1].max())
