@@ -6,6 +6,10 @@ STAMP   := $(VENV)/.installed
 # XLA's CPU fusion emitters blow up compile/run time of deep kinematic trees
 # (MJX, FK); harmless on GPU. See README "Running on a CPU".
 export XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_cpu_use_fusion_emitters=false)
+# XLA's persistent compilation cache for the long-running targets: a second run loads the programs
+# the first one compiled (JAX keys each entry by program, backend and version). JAX_CACHE= turns it off.
+JAX_CACHE ?= runs/jax_cache
+data train eval-mjx bench: export JAX_COMPILATION_CACHE_DIR := $(if $(JAX_CACHE),$(abspath $(JAX_CACHE)))
 
 .PHONY: setup test test-slow bench data clean
 

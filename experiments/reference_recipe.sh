@@ -43,6 +43,9 @@ BENCH_EVAL_BATCHES=${BENCH_EVAL_BATCHES:-256,4096,16384}
 PHASES=${*:-data bench train export eval}
 NCPU=$(nproc)
 mkdir -p "$R/logs"
+# One persistent compilation cache for every process: training and evaluation load what the
+# benchmarks (the same train step and closed loop) and earlier stages or parts compiled.
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$R/jax_cache}
 rm -f "$R/exit_code"
 trap 'echo $? > "$R/exit_code"' EXIT  # a watcher knows the recipe has ended, and how
 set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
