@@ -390,43 +390,42 @@ def _hu_rest_z(scene, obj_index, support_top_z) -> jax.Array:
   return _pick([_rest_z(scene, n, support_top_z) for n in _HU_OBJECTS], obj_index)
 
 
-def plan_object_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
-  """The hand on the object's side (the box is on that side too) picks it, carries it over the
-  box's centre with its bottom above the rim, lowers it onto the floor and lets go."""
+def _hu_pick_and_place(scene, params, p1_world, R_world, qpos, clear_top_z, onto: str) -> scripted.Script:
+  """The hand on side ``choice[1]`` picks object ``choice[0]``, carries it with its bottom above
+  ``clear_top_z`` (world z) over the centre of object ``onto``, lowers it onto ``onto``'s support
+  surface and lets go; the other hand holds still."""
   pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
   side = params.choice[1]
   off = _hu_grasp_offset(params, R_world, side)
   at = pos + off
   st = scene.static
-  box = st.object_poses(qpos)[st.object_index("box")]
-  rim_z = box[2] + st.obj_wall_top_z[st.object_index("box")]
-  carry_z = _hu_carry_z(scene, qpos, params.choice[0], rim_z, off)
-  place = _hu_put(params, R_world, side, box[:3].at[2].set(
-      _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "box")) + _HU_RELEASE_DZ_M), off)
+  carry_z = _hu_carry_z(scene, qpos, params.choice[0], clear_top_z, off)
+  target = st.object_poses(qpos)[st.object_index(onto)]
+  place = _hu_put(params, R_world, side, target[:3].at[2].set(
+      _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, onto)) + _HU_RELEASE_DZ_M), off)
   g = _HU_HOLD_GAMMA
   tilt = jnp.asarray(_HU_PLACE_TILT_RAD)[params.choice[0]]
   seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g, tilt)
   return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
+
+
+def plan_object_in_box(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
+  """The hand on the object's side (the box is on that side too) picks it, carries it over the
+  box's centre with its bottom above the rim, lowers it onto the floor and lets go."""
+  st = scene.static
+  box = st.object_poses(qpos)[st.object_index("box")]
+  return _hu_pick_and_place(scene, params, p1_world, R_world, qpos,
+                            box[2] + st.obj_wall_top_z[st.object_index("box")], "box")
 
 
 def plan_tray_to_plate(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
   """The hand on the plate's side (``choice[1]``; the object lies on that half of the tray) picks
-  the object off the tray, carries it over the plate's centre, lowers it onto the plate and lets go."""
-  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
-  side = params.choice[1]
-  off = _hu_grasp_offset(params, R_world, side)
-  at = pos + off
+  the object off the tray, carries it over the plate's centre with its bottom above the tray's
+  handles, lowers it onto the plate and lets go."""
   st = scene.static
   tray = st.object_poses(qpos)[st.object_index("tray")]
-  handle_top_z = tray[2] + st.obj_half[st.object_index("tray"), 2]
-  carry_z = _hu_carry_z(scene, qpos, params.choice[0], handle_top_z, off)
-  plate = st.object_poses(qpos)[st.object_index("plate")]
-  place = _hu_put(params, R_world, side, plate[:3].at[2].set(
-      _hu_rest_z(scene, params.choice[0], _support_top_z(scene, qpos, "plate")) + _HU_RELEASE_DZ_M), off)
-  g = _HU_HOLD_GAMMA
-  tilt = jnp.asarray(_HU_PLACE_TILT_RAD)[params.choice[0]]
-  seq = _hu_pick(at, carry_z, g) + _hu_place(at, place, carry_z, g, tilt)
-  return _hu_script(_hu_one_hand(_Phases(p1_world, R_world), side, p1_world, R_world, seq))
+  return _hu_pick_and_place(scene, params, p1_world, R_world, qpos,
+                            tray[2] + st.obj_half[st.object_index("tray"), 2], "plate")
 
 
 # handover_object: GR1's two hands cannot both close round a 4 cm object at once (each hand's thumb
