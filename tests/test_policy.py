@@ -98,6 +98,16 @@ def test_attention_masks_keys_and_fully_masked_rows_are_finite():
 
 
 # ---- config ------------------------------------------------------------------------------
+def test_parse_overrides_from_command_line():
+  over = config_lib.parse_overrides(["prior=analytic", "width=64", "dropout=0.1", "use_proprio=False"])
+  assert over == {"prior": "analytic", "width": 64, "dropout": 0.1, "use_proprio": False}
+  assert config_lib.get_config("tiny", **over).width == 64
+  with pytest.raises(ValueError, match="not key=value"):
+    config_lib.parse_overrides(["prior"])
+  with pytest.raises(ValueError, match="unknown PolicyConfig field"):
+    config_lib.get_config("tiny", **config_lib.parse_overrides(["widht=64"]))
+
+
 def test_config_presets_and_errors():
   tiny, base = config_lib.get_config("tiny"), config_lib.get_config("base")
   assert (tiny.width, tiny.n_views, tiny.image_size, tiny.compute_dtype) == (128, 2, 64, "float32")
@@ -172,13 +182,18 @@ def test_predict_equals_stage3():
 def test_analytic_prior_path_is_translate_plus_residual():
   cfg = U.tiny_cfg(prior="analytic")
   params, batch = U.params(prior="analytic"), U.random_batch()
-  # With the output layer zeroed the chunk is the analytic translation itself.
+  # With the output layer zeroed the chunk is the analytic translation itself, except the hand
+  # slots, which hold the current state (no robot geometry maps γ to hand joints).
   p0 = jax.tree.map(lambda x: x, params)
   p0["action_head"]["out"] = jax.tree.map(jnp.zeros_like, params["action_head"]["out"])
   f = U.jit_apply(2, prior="analytic")
   cmd0 = np.asarray(f(p0, U.as_jax(batch))["cmd_pred"])
+  hand = np.zeros(80, bool)
+  hand[20:30] = hand[50:60] = True
+
   def ref(g, m, s, sm, T, J):
-    return ucag_jax.translate(jnp.where(m, g, 0.0), s, T, J, state_mask=sm, motion_mask=m)[0]
+    u = ucag_jax.translate(jnp.where(m, g, 0.0), s, T, J, state_mask=sm, motion_mask=m)[0]
+    return jnp.where(hand & sm, s, u)
 
   u = U.fast_jit(jax.vmap(ref))(batch.g, batch.g_mask, batch.state, batch.slot_mask, batch.T_base_cam, batch.J)
   # float32 damped least squares (λ = 5 mm on a rank-7 task) is sensitive to op order.

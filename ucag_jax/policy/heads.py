@@ -31,6 +31,7 @@ from typing import Optional
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ucag_jax import layout
 from ucag_jax import translation
@@ -77,15 +78,21 @@ def motion_head_apply(params: dict, cfg: PolicyConfig, query_feats_BxHxD: jax.Ar
 def analytic_prior(g_BxHx30, g_mask_BxHx30, state_Bx80, slot_mask_Bx80, T_Bx4x4, J_Bx2x9x80) -> jax.Array:
   """``ucag_jax.translate`` over the batch, with ``slot_mask`` as the embodiment mask.
 
-  Without a robot geometry, hand slots receive γ itself and no joint limits
-  are applied; the learned residual corrects both.
+  Without a robot geometry the translator can map γ to no hand joints, so the
+  hand slots (``layout.CMD_BLOCKS`` left/right_hand) hold the current state,
+  as in the "none" prior; no joint limits are applied. The learned residual
+  adds the hands' motion and the limits.
 
   Returns:
     ``(B, H, 80)`` float32, zero outside ``slot_mask``.
   """
+  hand = np.zeros(layout.COMMAND_DIM, bool)
+  for name in ("left_hand", "right_hand"):
+    hand[layout.CMD_BLOCKS[name]] = True
+
   def one(g, m, s, sm, T, J):
     u, _ = translation.translate(g, s, T, J, state_mask=sm, motion_mask=m)
-    return u
+    return jnp.where(jnp.asarray(hand) & sm, s, u)
 
   f32 = jnp.float32
   return jax.vmap(one)(g_BxHx30.astype(f32), g_mask_BxHx30, state_Bx80.astype(f32), slot_mask_Bx80,
