@@ -25,15 +25,16 @@ def main():
   ap.add_argument("--size", type=int, default=32)
   ap.add_argument("--k", type=int, default=5)
   ap.add_argument("--config", default="tiny", help="policy preset (fresh weights): tiny | base")
+  ap.add_argument("--set", nargs="*", default=[], help="PolicyConfig overrides key=value (e.g. prior=analytic)")
   a = ap.parse_args()
   backend = a.backend or envs.default_backend()
   batches = [int(b) for b in (a.batches or ("1,4,16" if backend == "c" else "256,1024")).split(",")]
-  cfg = config.get_config(a.config, image_size=a.size)
+  cfg = config.get_config(a.config, image_size=a.size, **config.parse_overrides(a.set))
   params = model.init_policy(jax.random.PRNGKey(0), cfg)
   env = envs.Env("panda", tasks.get_task("pick_cube"), backend=backend, image_size=a.size)
   pol = policies.LearnedPolicy(params, cfg, "learned", k=a.k)
   ep_len = rollout.MAX_STEPS["single_arm"]
-  print(f"backend {backend}, device {jax.devices()[0].device_kind}, {a.config} policy, {a.size}px x "
+  print(f"backend {backend}, device {jax.devices()[0].device_kind}, {a.config} policy {' '.join(a.set)}, {a.size}px x "
         f"{len(env.camera_ids)} views, k={a.k}, {a.steps} steps timed, episode = {ep_len} steps")
   print(f"| batch | env steps/s | episodes/hour |\n|---:|---:|---:|")
   for B in batches:

@@ -104,10 +104,7 @@ def main():
   ap.add_argument("--json", default=None, help="also write the rows (and loader rates) to this JSON file")
   args = ap.parse_args()
   rows = []
-  over = {}
-  for kv in args.set:
-    k, v = kv.split("=", 1)
-    over[k] = v if not v.replace(".", "").isdigit() else (float(v) if "." in v else int(v))
+  over = pconfig.parse_overrides(args.set)
   dev = jax.devices()[0]
   kind = dev.device_kind
   print(f"# bench_train  device={kind} x{jax.device_count()} ({platform.machine()})  jax={jax.__version__}")

@@ -5,9 +5,12 @@
 #   bench  -> experiments/bench_train.py (the config's train step, every stage) and
 #             experiments/bench_eval.py (the MJX closed loop), on the GPU and the last 4 cores while the
 #             generators run, each capped at BENCH_LIMIT_S
-#   train  -> stages 1-3 of CONFIG; each stage's steps = its time budget (T1/T2/T3 s) x the measured
+#   bench_eval -> experiments/bench_eval.py alone beside the generators (no bench_train), capped at
+#             BENCH_LIMIT_S; training waits for it
+#   train  -> stages 1-3 of CONFIG (PolicyConfig overrides: POLICY="prior=analytic ..."); each
+#             stage's steps are S1/S2/S3 where set, else its time budget (T1/T2/T3 s) x the measured
 #             train-step rate / batch (LOADER_BOUND=1: the min of that and the WORKERS-process loader's
-#             benchmark), each stage stopped by time_limit_s = 2 x budget + 60 s at the latest
+#             benchmark); each stage is stopped by time_limit_s = 2 x budget + 60 s at the latest
 #   export -> $R/reference.npz (bfloat16 params, python -m ucag_jax.train.export)
 #   eval   -> every suite in full (50 episodes an item) on the C backend with the policy on the GPU,
 #             EVAL_PARTS processes (python -m ucag_jax.eval --part I/N), then --merge
@@ -36,6 +39,9 @@ T1=${T1:-210}
 T2=${T2:-60}
 T3=${T3:-140}
 TRAIN_ARGS=${TRAIN_ARGS:-}
+POLICY=${POLICY:-}  # PolicyConfig overrides, key=value ..., for training and both benchmarks
+S1=${S1:-}; S2=${S2:-}; S3=${S3:-}  # explicit steps per stage (skip the sizing)
+export LOADER_BOUND=${LOADER_BOUND:-0}
 EVAL_PARTS=${EVAL_PARTS:-6}
 EVAL_LIMIT_S=${EVAL_LIMIT_S:-300}
 EVAL_ARGS=${EVAL_ARGS:---suite all --full}
@@ -48,7 +54,7 @@ mkdir -p "$R/logs"
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$R/jax_cache}
 rm -f "$R/exit_code"
 trap 'echo $? > "$R/exit_code"' EXIT  # a watcher knows the recipe has ended, and how
-set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
+set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|POLICY|S1|S2|S3|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
 
 say() { echo "[recipe $(date +%H:%M:%S)] $*"; }
 TASKSET=$(command -v taskset || true)  # pin processes to cores where taskset exists
@@ -56,14 +62,18 @@ has() { [[ " $PHASES " == *" $1 "* ]]; }
 
 bench_pids=()
 BT=""; [[ $NCPU -ge 8 ]] && BT=$TASKSET  # the benches get cores of their own on a big machine only
+read -r -a POLICY_KV <<< "$POLICY"
 if has bench; then  # on the last 4 cores, side by side, each finished within the data phase
-  say "bench: bench_train ($CONFIG, batch $BATCH) and bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background"
+  say "bench: bench_train ($CONFIG, batch $BATCH) in the background"
   timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$((NCPU - 4))-$((NCPU - 3))"} $PY experiments/bench_train.py \
-    --configs "$CONFIG" --batch "$BATCH" --steps 20 --json "$R/bench_train.json" \
+    --configs "$CONFIG" --batch "$BATCH" --steps 20 --json "$R/bench_train.json" --set "${POLICY_KV[@]}" \
     > "$R/bench_train.md" 2> "$R/logs/bench_train.log" &
   bench_pids+=($!)
+fi
+if has bench || has bench_eval; then
+  say "bench: bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background"
   timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$((NCPU - 2))-$((NCPU - 1))"} $PY experiments/bench_eval.py \
-    --backend mjx --config "$CONFIG" --size 64 --batches "$BENCH_EVAL_BATCHES" --steps 40 \
+    --backend mjx --config "$CONFIG" --size 64 --batches "$BENCH_EVAL_BATCHES" --steps 40 --set "${POLICY_KV[@]}" \
     > "$R/bench_eval_mjx.md" 2> "$R/logs/bench_eval.log" &
   bench_pids+=($!)
 fi
@@ -87,10 +97,12 @@ if [[ ${#bench_pids[@]} -gt 0 ]]; then
 fi
 
 if has train; then
-  $PY experiments/bench_train.py --configs "$CONFIG" --stages "" --batch "$BATCH" --data "$DATA" \
-    --workers "$WORKERS" --json "$R/bench_loader.json" > "$R/bench_loader.md" 2> "$R/logs/bench_loader.log"
-  cat "$R/bench_loader.md"
-  read -r S1 S2 S3 < <($PY - "$R" "$WORKERS" "$T1" "$T2" "$T3" "$BATCH" "$BATCH2" <<'EOF'
+  if [[ -z $S1 || -z $S2 || -z $S3 || $LOADER_BOUND == 1 ]]; then  # the loader's rate sizes the steps
+    $PY experiments/bench_train.py --configs "$CONFIG" --stages "" --batch "$BATCH" --data "$DATA" \
+      --workers "$WORKERS" --json "$R/bench_loader.json" > "$R/bench_loader.md" 2> "$R/logs/bench_loader.log"
+    cat "$R/bench_loader.md"
+  fi
+  read -r Z1 Z2 Z3 < <($PY - "$R" "$WORKERS" "$T1" "$T2" "$T3" "$BATCH" "$BATCH2" <<'EOF'
 import json, os, sys
 r, w, t1, t2, t3, b, b2 = sys.argv[1], sys.argv[2], *map(float, sys.argv[3:8])
 def load(name):
@@ -110,12 +122,13 @@ for stage, t, batch in ((1, t1, b), (2, t2, b2), (3, t3, b)):
 print(*out)
 EOF
 )
-  say "train: $CONFIG, steps $S1 / $S2 / $S3 (budgets $T1 / $T2 / $T3 s), $WORKERS loader workers"
+  S1=${S1:-$Z1}; S2=${S2:-$Z2}; S3=${S3:-$Z3}
+  say "train: $CONFIG ${POLICY:+($POLICY) }steps $S1 / $S2 / $S3 (budgets $T1 / $T2 / $T3 s), $WORKERS loader workers"
   for s in 1 2 3; do
     steps_var="S$s"; t_var="T$s"; b=$BATCH; [[ $s == 2 ]] && b=$BATCH2
     $PY -m ucag_jax.train --stage $s --config "$CONFIG" --no-progress --no-tensorboard \
       steps=${!steps_var} batch_size=$b data_root="$DATA" run_root="$R/train" data_workers=$WORKERS \
-      time_limit_s=$(( ${!t_var} * 2 + 60 )) log_every=25 ckpt_every=500 $TRAIN_ARGS \
+      time_limit_s=$(( ${!t_var} * 2 + 60 )) log_every=25 ckpt_every=500 ${POLICY_KV[@]/#/policy.} $TRAIN_ARGS \
       > "$R/logs/train_stage$s.log" 2>&1
     rc=$?
     tail -n 3 "$R/logs/train_stage$s.log"

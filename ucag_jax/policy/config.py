@@ -10,6 +10,7 @@ close over it.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 
 import jax.numpy as jnp
@@ -151,6 +152,25 @@ def _replace_checked(cfg: PolicyConfig, overrides: dict) -> PolicyConfig:
   if unknown:
     raise ValueError(f"unknown PolicyConfig field(s) {unknown}; known fields: {sorted(fields)}")
   return dataclasses.replace(cfg, **overrides)
+
+
+def parse_overrides(items) -> dict:
+  """``["width=64", "prior=analytic"]`` → ``{"width": 64, "prior": "analytic"}`` (values are Python
+  literals, else strings), for command lines; :func:`get_config` checks the keys.
+
+  Raises:
+    ValueError: an item that is not ``key=value``.
+  """
+  out = {}
+  for item in items:
+    k, sep, v = str(item).partition("=")
+    if not sep or not k.strip():
+      raise ValueError(f"PolicyConfig override {item!r} is not key=value (e.g. width=64, prior=analytic)")
+    try:
+      out[k.strip()] = ast.literal_eval(v.strip())
+    except (ValueError, SyntaxError):
+      out[k.strip()] = v.strip()
+  return out
 
 
 def get_config(name: str = "tiny", **overrides) -> PolicyConfig:
