@@ -71,8 +71,10 @@ if has bench; then  # on the last 4 cores, side by side, each finished within th
   bench_pids+=($!)
 fi
 if has bench || has bench_eval; then
-  say "bench: bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background"
-  timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$((NCPU - 2))-$((NCPU - 1))"} $PY experiments/bench_eval.py \
+  # beside bench_train: the last 2 cores; alone: every core the generators leave (XLA compiles in parallel)
+  EC="$((NCPU - 2))-$((NCPU - 1))"; has bench || EC="$(( (2 * LANES) % NCPU ))-$((NCPU - 1))"
+  say "bench: bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background${BT:+, cores $EC}"
+  timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$EC"} $PY experiments/bench_eval.py \
     --backend mjx --config "$CONFIG" --size 64 --batches "$BENCH_EVAL_BATCHES" --steps 40 --set "${POLICY_KV[@]}" \
     > "$R/bench_eval_mjx.md" 2> "$R/logs/bench_eval.log" &
   bench_pids+=($!)
