@@ -65,3 +65,28 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   # The object still on the giver's side (the start state): the plan is unchanged.
   same = expert.replan(first, state, p1, R)
   np.testing.assert_allclose(np.asarray(same.target_world)[0], t0, atol=1e-6)
+
+
+def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
+  """The loaf turns ~50 deg in the giver's hand; released above the table, pressed and dragged by
+  the withdrawing open hand it lies along x again (within 20 deg), upright and on the receiver's
+  side of the midline when the receiver's phases begin, and the receiver then holds it."""
+  from ucag_jax import geometry
+  import jax.numpy as jnp
+  env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
+  expert = experts.Expert(env)
+  seeds = np.array([5])
+  res = experts.run(env, experts.seed_keys(seeds), record=True, seeds=seeds, expert=expert)
+  choice = np.asarray(res.params.choice)[0]
+  assert choice[0] == 0  # the loaf
+  state = env.reset_batch(experts.seed_keys(seeds))
+  t = expert.replan_step(expert.scripts(state, env.observe(state)))
+  st = env.scene.static
+  pose = np.asarray(st.object_poses(res.frames["qpos"][0, t]))[st.object_index("bread")]
+  R = np.asarray(geometry.quat_to_matrix(jnp.asarray(pose[3:7])))
+  yaw = np.degrees(np.arctan2(R[1, 0], R[0, 0]))
+  assert min(abs(yaw), 180 - abs(yaw)) < 20, yaw
+  assert R[2, 2] > np.cos(np.radians(10))  # upright
+  towards_receiver = 1.0 if choice[1] == 1 else -1.0  # the right hand gives: the receiver is at +y
+  assert towards_receiver * pose[1] > 0.0, pose[:3]
+  assert res.success.all()

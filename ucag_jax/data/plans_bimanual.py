@@ -431,71 +431,101 @@ def plan_tray_to_plate(scene, task, params, p1_world, R_world, qpos) -> scripted
 # handover_object: GR1's two hands cannot both close round a 4 cm object at once (each hand's thumb
 # sits on the side the other hand's fingers need, and the carton is too short to take by two
 # heights), so the giver sets the object down upright on the table at the midline, lets go and
-# withdraws, and the receiver picks it up there. The set-down spot (world xy) lies in front of the
-# tray (the layout moves the tray back for this task), where both hands reach.
-_HU_HANDOVER_XY_M = (0.10, 0.0)
+# withdraws, and the receiver picks it up there. The set-down spot (world xy, per object: bread,
+# carton) lies in front of the tray (the layout moves the tray back for this task), where both
+# hands reach; the loaf's further forward, where the receiver's hand keeps its fingers pointing
+# forward (at x ~0.09 they turn inwards and push the loaf away as the hand closes).
+_HU_HANDOVER_XY_M = np.array([[0.115, 0.0], [0.10, 0.0]], np.float32)
 _HU_BACK_OFF_M = 0.06  # the giver's opened hand is first drawn back this far along its fingers (lifted or moved sideways it drags the object over)
 # Where the object's centre ends up, relative to the giver's p1 minus its grasp offset, once set
 # down and released, per object (bread, carton): along the giver's palm normal (towards the
-# midline: the loaf creeps that way in the hand) and world x (it slides back a little as the hand opens).
-_HU_HANDOVER_CREEP_M = np.array([[0.045, -0.012], [-0.008, -0.012]], np.float32)
+# receiver; the turned loaf lies ~2.5 cm across the midline from the giver's p1) and world x.
+_HU_HANDOVER_CREEP_M = np.array([[-0.015, -0.012], [-0.008, -0.012]], np.float32)
 _HU_HANDOVER_NEAR_M = 0.06  # an object this close (xy) to the spot has been set down there
-_HU_HANDOVER_REPLAN_PHASE = 11  # the receiver's first phase: re-planned on where the object came to rest
+_HU_HANDOVER_REPLAN_PHASE = 13  # the receiver's first phase: re-planned on where the object came to rest
+# The loaf turns ~50 deg about z in the giver's hand (the thumb on its top, the fingers curling
+# round its front end; taken 1.5 cm higher than for lift_object it turns 45-55 deg instead of
+# ~60). Set down and released 2 cm above its resting height it drops upright and free of the hand
+# (lower, the palm rests on its top and presses it into the table, ~50 N, and the withdrawing hand
+# drags it about). The opened hand, palm upright and 2 cm lower, then presses across against its
+# back end (_HU_PUSH_M, a target the hand does not reach: it stalls against the loaf) and eases
+# off (_HU_RELIEF_M); drawn back along its fingers it then drags the loaf's back end with it,
+# which turns the loaf back to lie along x (within ~15 deg when it was set down at <= ~55 deg),
+# ~1 cm on the receiver's side. Per object (bread, carton); the carton keeps the plain set-down.
+_HU_GIVE_DZ_M = np.array([0.015, 0.0], np.float32)  # giver's grasp this much higher than _HU_GRASP
+_HU_GIVE_RELEASE_DZ_M = np.array([0.02, 0.0], np.float32)  # released this much higher than _HU_RELEASE_DZ_M
+_HU_PUSH_M = np.array([0.03, 0.0], np.float32)  # open hand's target across (along its palm normal)
+_HU_PUSH_DZ_M = np.array([-0.02, 0.0], np.float32)  # and down
+_HU_PUSH_TILT_RAD = np.array([0.0, _HU_TILT_RAD], np.float32)  # its palm tilt while pushing and withdrawing
+_HU_RELIEF_M = np.array([0.02, 0.0], np.float32)  # eased back from the push target (along -palm normal)
+_HU_PUSH_STEPS = 30
+_HU_RELIEF_STEPS = 10
 
 
 def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
   """The giver (``choice[1]``) picks the object, sets it down at the midline spot and withdraws
-  home; the receiver then picks it up there and lifts it."""
-  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, params.choice[0])
+  home (the loaf: pushed and dragged back to lie along x first); the receiver then picks it up
+  there and lifts it."""
+  obj = params.choice[0]
+  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, obj)
   giver = params.choice[1]
   recv = 1 - giver
   g_hold = _HU_HOLD_GAMMA
-  off_g = _hu_grasp_offset(params, R_world, giver)
+  off_g = _hu_grasp_offset(params, R_world, giver) + jnp.asarray(_HU_GIVE_DZ_M)[obj] * _E_Z
   off_r = _hu_grasp_offset(params, R_world, recv)
   st = scene.static
-  rest_z = _hu_rest_z(scene, params.choice[0], st.table_top_z)
-  spot = jnp.array([_HU_HANDOVER_XY_M[0], _HU_HANDOVER_XY_M[1], 0.0]).at[2].set(rest_z)
-  # The giver's palm normal at the spot points across the midline (towards the receiver's side):
-  # the object, creeping that way in the hand, should end up on the midline.
+  rest_z = _hu_rest_z(scene, obj, st.table_top_z)
+  spot_xy = jnp.asarray(_HU_HANDOVER_XY_M)[obj]
+  spot = jnp.array([spot_xy[0], spot_xy[1], rest_z])
+  # The giver's palm normal at the spot points across the midline (towards the receiver's side).
   n_g = _pick([R_world[0, :, 0], R_world[1, :, 0]], giver).at[2].set(0.0)
   n_g = n_g / geometry.safe_norm(n_g, keepdims=True)  # safe: the palm normal is near horizontal
-  creep = jnp.asarray(_HU_HANDOVER_CREEP_M)[params.choice[0]]
-  put = spot - creep[0] * n_g + off_g + _HU_RELEASE_DZ_M * _E_Z
+  creep = jnp.asarray(_HU_HANDOVER_CREEP_M)[obj]
+  put = (spot - creep[0] * n_g + off_g
+         + (_HU_RELEASE_DZ_M + jnp.asarray(_HU_GIVE_RELEASE_DZ_M)[obj]) * _E_Z)
   at_g = pos + off_g
   carry_z = at_g[2] + 0.06
+  push = put + jnp.asarray(_HU_PUSH_M)[obj] * n_g + jnp.asarray(_HU_PUSH_DZ_M)[obj] * _E_Z
+  relief = push - jnp.asarray(_HU_RELIEF_M)[obj] * n_g
   # The receiver grasps the object where it lies once it is down at the spot (the re-plan at
   # phase _HU_HANDOVER_REPLAN_PHASE sees it there); the first plan, made while the object is still
   # on the giver's side, aims at where it is expected to come to rest.
   expected = spot + creep[1] * _E_X
   down = jnp.linalg.norm((pos - spot)[:2]) < _HU_HANDOVER_NEAR_M
   at_r = jnp.where(down, pos.at[2].set(rest_z), expected) + off_r
-  approach, closing = _hu_frames(R_world)
-  a_g = _pick([approach[0], approach[1]], giver).at[2].set(0.0)
+  a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
   role = lambda v_g, v_r: (jnp.where(giver == 0, v_g, v_r), jnp.where(giver == 1, v_g, v_r))
   home_g, home_r = p1_world[giver], p1_world[recv]
-  ph = _Phases(p1_world, R_world)
-  ph.add(1, approach=(approach[0], approach[1]), closing=(closing[0], closing[1]))
-  seq = [  # (steps, giver target, giver γ, receiver target, receiver γ, max step)
-      (24, at_g + _HU_ABOVE_M * _E_Z, 1.0, home_r, 1.0, 0.02),
-      (20, at_g, 1.0, home_r, 1.0, 0.02),
-      (20, at_g, g_hold, home_r, 1.0, _HU_SLOW_M),
-      (20, at_g.at[2].set(carry_z), g_hold, home_r, 1.0, _HU_SLOW_M),
-      (_HU_CARRY_STEPS, put.at[2].set(carry_z), g_hold, home_r, 1.0, _HU_CARRY_M),
-      (20, put, g_hold, home_r, 1.0, 0.008),
-      (15, put, 1.0, home_r, 1.0, 0.02),
-      (15, put + back_off, 1.0, home_r, 1.0, 0.01),  # drawn back out along the fingers
-      (15, put + back_off + 0.08 * _E_Z, 1.0, home_r, 1.0, 0.02),
-      (20, home_g, 1.0, home_r, 1.0, 0.02),
-      (25, home_g, 1.0, at_r + _HU_ABOVE_M * _E_Z, 1.0, 0.02),
-      (20, home_g, 1.0, at_r, 1.0, 0.02),
-      (20, home_g, 1.0, at_r, g_hold, _HU_SLOW_M),
-      (30, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M),
-      (10, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M),
+  T, Tp = _HU_TILT_RAD, jnp.asarray(_HU_PUSH_TILT_RAD)[obj]
+  seq = [  # (steps, giver target, giver γ, receiver target, receiver γ, max step, giver palm tilt)
+      (1, home_g, 1.0, home_r, 1.0, 0.02, T),
+      (24, at_g + _HU_ABOVE_M * _E_Z, 1.0, home_r, 1.0, 0.02, T),
+      (20, at_g, 1.0, home_r, 1.0, 0.02, T),
+      (20, at_g, g_hold, home_r, 1.0, _HU_SLOW_M, T),
+      (20, at_g.at[2].set(carry_z), g_hold, home_r, 1.0, _HU_SLOW_M, T),
+      (_HU_CARRY_STEPS, put.at[2].set(carry_z), g_hold, home_r, 1.0, _HU_CARRY_M, T),
+      (20, put, g_hold, home_r, 1.0, 0.008, T),
+      (15, put, 1.0, home_r, 1.0, 0.02, T),  # let go
+      (_HU_PUSH_STEPS, push, 1.0, home_r, 1.0, 0.004, Tp),  # pressed across (the loaf)
+      (_HU_RELIEF_STEPS, relief, 1.0, home_r, 1.0, 0.004, Tp),  # eased off
+      (15, relief + back_off, 1.0, home_r, 1.0, 0.01, Tp),  # drawn back out along the fingers
+      (15, relief + back_off + 0.08 * _E_Z, 1.0, home_r, 1.0, 0.02, Tp),
+      (20, home_g, 1.0, home_r, 1.0, 0.02, Tp),
+      (25, home_g, 1.0, at_r + _HU_ABOVE_M * _E_Z, 1.0, 0.02, Tp),  # the receiver (re-planned)
+      (20, home_g, 1.0, at_r, 1.0, 0.02, Tp),
+      (16, home_g, 1.0, at_r, 1.0, 0.01, Tp),
+      (20, home_g, 1.0, at_r, g_hold, _HU_SLOW_M, Tp),
+      (30, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
+      (10, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
   ]
-  for steps, t_g, gam_g, t_r, gam_r, max_step in seq:
+  approach, closing = _hu_frames(R_world)
+  ph = _Phases(p1_world, R_world)
+  for steps, t_g, gam_g, t_r, gam_r, max_step, tilt_g in seq:
+    a_t, c_t = _hu_frames(R_world, tilt_g)
     left, right = role(t_g, t_r)
-    ph.add(steps, left=left, right=right, gamma=role(gam_g, gam_r), max_step_m=max_step)
+    ph.add(steps, left=left, right=right, gamma=role(gam_g, gam_r), max_step_m=max_step,
+           approach=role(a_t[giver], approach[recv]), closing=role(c_t[giver], closing[recv]))
   return _hu_script(ph)
 
 

@@ -829,7 +829,9 @@ _HU_PLATE_SHIFT_M = 0.055  # tray_to_plate: the plate this far further out (clea
 _HU_ON_TRAY_X_M = (-0.01, 0.01)  # tray_to_plate: the object's centre along the tray's body x, towards the plate
 
 
-_HU_HANDOVER_TRAY_BACK_M = 0.10  # handover_object: the tray this far back (world +x), clear of the midline spot
+# handover_object: the tray this far back (world +x), clear of the midline spot (its front edge at
+# x ~0.20: the loaf, turned ~50 deg in the giver's hand, is set down at x = 0.115 and reaches to ~0.17).
+_HU_HANDOVER_TRAY_BACK_M = 0.13
 _HU_HANDOVER_OTHER_Y_M = (0.15, 0.2)  # handover_object: |y| of the object not handed over (receiver's side)
 
 
