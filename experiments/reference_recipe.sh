@@ -20,12 +20,27 @@
 # Everything goes under $R (default runs/ref); every phase resumes: complete shards, finished stages
 # and finished evaluation items are kept. Progress: $R/recipe.log, $R/logs/*.log. Settings are
 # environment variables (below); they are written to $R/settings.txt.
+#
+# The code runs from a copy in $R/src made at the start (SNAPSHOT=0: from the checkout itself), so
+# the checkout may change or vanish while the recipe runs (an H100 run of 2026-12-13 lost its stage 3
+# when the working tree it ran from was replaced mid-run).
 set -uo pipefail
 cd "$(dirname "$0")/.."
+# Paths given relative to the checkout stay valid after the move to the copy.
+R=$(realpath -m "${R:-runs/ref}")
+DATA=$(realpath -m "${DATA:-$R/data}")
+[[ -n ${JAX_COMPILATION_CACHE_DIR:-} ]] && JAX_COMPILATION_CACHE_DIR=$(realpath -m "$JAX_COMPILATION_CACHE_DIR")
+PY=${PY:-python3}; [[ $PY == */* ]] && PY=$(realpath -m "$PY")
+if [[ ${SNAPSHOT:-1} == 1 ]]; then
+  rel=$(realpath -m --relative-to="$PWD" "$R")
+  skip=(--exclude=./runs --exclude=./.venv --exclude=./.git --exclude=./.ref --exclude=./.whl
+        --exclude=./assets/checkpoints --exclude='*/__pycache__')
+  [[ $rel != ../* ]] && skip+=("--exclude=./$rel")
+  rm -rf "$R/src" && mkdir -p "$R/src"
+  tar -c "${skip[@]}" -f - . | tar -x -C "$R/src" || exit 1
+  cd "$R/src"
+fi
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
-PY=${PY:-python3}
-R=${R:-runs/ref}
-DATA=${DATA:-$R/data}
 EPISODES=${EPISODES:-20}
 PER_SHARD=${PER_SHARD:-5}
 LANES=${LANES:-6}
