@@ -460,6 +460,18 @@ _HU_PUSH_TILT_RAD = np.array([0.0, _HU_TILT_RAD], np.float32)  # its palm tilt w
 _HU_RELIEF_M = np.array([0.02, 0.0], np.float32)  # eased back from the push target (along -palm normal)
 _HU_PUSH_STEPS = 30
 _HU_RELIEF_STEPS = 10
+# The receiver's last phase (lifted, held): long enough for a hand near its reach, which lifts
+# slowly (the episode ends 5 steps after success in it).
+_HU_RECV_HOLD_STEPS = 40
+# How far the loaf turns in the giver's hand depends on its yaw relative to the fingers as it is
+# taken: ~50 deg when it points a few degrees the way it then turns (+z in the right hand), 60-65
+# deg when it points the other way (from there the drag no longer turns it back). The giver's hand
+# is turned about z to the loaf's start yaw less _HU_GIVE_YAW_BIAS_RAD that way while it comes down
+# and closes (its first _HU_GIVE_YAW_PHASES phases), then back as it lifts. Per object (bread, carton).
+_HU_GIVE_YAW_ON = np.array([1.0, 0.0], np.float32)
+_HU_GIVE_YAW_BIAS_RAD = np.array([0.05, 0.0], np.float32)
+_HU_GIVE_YAW_MAX_RAD = 0.35  # the loaf starts within 0.2 rad of x
+_HU_GIVE_YAW_PHASES = 4
 
 
 def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> scripted.Script:
@@ -467,7 +479,7 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   home (the loaf: pushed and dragged back to lie along x first); the receiver then picks it up
   there and lifts it."""
   obj = params.choice[0]
-  pos, _ = _obj_pose(scene, qpos, _HU_OBJECTS, obj)
+  pos, yaw0 = _obj_pose(scene, qpos, _HU_OBJECTS, obj)
   giver = params.choice[1]
   recv = 1 - giver
   g_hold = _HU_HOLD_GAMMA
@@ -517,12 +529,18 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
       (16, home_g, 1.0, at_r, 1.0, 0.01, Tp),
       (20, home_g, 1.0, at_r, g_hold, _HU_SLOW_M, Tp),
       (30, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
-      (10, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
+      (_HU_RECV_HOLD_STEPS, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
   ]
   approach, closing = _hu_frames(R_world)
+  sgn = jnp.where(giver == 1, 1.0, -1.0)  # the way the loaf turns in the giver's hand (about +z: right hand)
+  psi_g = jnp.clip(jnp.mod(yaw0 + np.pi / 2, np.pi) - np.pi / 2 - sgn * jnp.asarray(_HU_GIVE_YAW_BIAS_RAD)[obj],
+                   -_HU_GIVE_YAW_MAX_RAD, _HU_GIVE_YAW_MAX_RAD) * jnp.asarray(_HU_GIVE_YAW_ON)[obj]
+  Rzg = jnp.array([[jnp.cos(psi_g), -jnp.sin(psi_g), 0.0], [jnp.sin(psi_g), jnp.cos(psi_g), 0.0], [0.0, 0.0, 1.0]])
   ph = _Phases(p1_world, R_world)
-  for steps, t_g, gam_g, t_r, gam_r, max_step, tilt_g in seq:
+  for k, (steps, t_g, gam_g, t_r, gam_r, max_step, tilt_g) in enumerate(seq):
     a_t, c_t = _hu_frames(R_world, tilt_g)
+    if k < _HU_GIVE_YAW_PHASES:
+      a_t, c_t = a_t @ Rzg.T, c_t @ Rzg.T
     left, right = role(t_g, t_r)
     ph.add(steps, left=left, right=right, gamma=role(gam_g, gam_r), max_step_m=max_step,
            approach=role(a_t[giver], approach[recv]), closing=role(c_t[giver], closing[recv]))
