@@ -1,5 +1,7 @@
 """Scripted experts: plan registry, rollouts that succeed, schema-valid episodes, human-hand labels."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -78,6 +80,55 @@ def test_splice_keeps_the_phases_before_the_replan():
   np.testing.assert_allclose(out.gamma[0, :, 0], [1.0, 0.0])
   np.testing.assert_allclose(out.yaw_target_rad[0], [0.5, 1.5])
   np.testing.assert_array_equal(out.phase_end, old.phase_end)
+
+
+def test_replan_phases_are_normalised_and_validated():
+  assert experts._replan_phases(None) == () and experts._replan_phases(3) == (3,)
+  assert experts._replan_phases((9, 4)) == (4, 9)
+  with pytest.raises(ValueError, match="must be >= 1"):
+    experts._replan_phases((2, 0))
+  with pytest.raises(ValueError, match="repeat"):
+    experts._replan_phases((2, 2))
+
+
+def test_several_replan_phases_replan_in_order_keeping_earlier_phases(monkeypatch):
+  """Re-plan phases (2, 4) of panda pick_cube (its targets follow the cube): the re-plan at 2 keeps
+  phases 0-1 of the first plan, the one at 4 keeps phases 0-3 of the first re-plan; run() re-plans
+  at both phases' first steps, in order."""
+  monkeypatch.setitem(experts._REPLAN, ("pick_cube", "single_arm"), (2, 4))
+  env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
+  expert = experts.Expert(env)
+  assert expert.replan_phases == (2, 4) and expert.replan_phase == 2
+  assert experts.get_replan_phases("pick_cube", "panda") == (2, 4)
+  state = env.reset_batch(experts.seed_keys(SEEDS[:1]))
+  obs = env.observe(state)
+  first = expert.scripts(state, obs)
+  ends = np.asarray(first.phase_end)[0]
+  assert expert.replan_steps(first) == (int(ends[1]), int(ends[3]))
+  p1, R = expert.controller.anchors(state, obs)[1], np.asarray(obs.R_world)
+  st = env.scene.static
+  cubes = [st.object_index(n) for n in tasks._SA_CUBES]
+
+  def moved(dx):
+    q = np.array(state.qpos)
+    for i in cubes:
+      q[0, st.object_qpos_adr[i]] += dx
+    return dataclasses.replace(state, qpos=q)
+
+  a = expert.replan(first, moved(0.03), p1, R, phase=2)
+  b = expert.replan(a, moved(-0.02), p1, R, phase=4)
+  t0, ta, tb = (np.asarray(s.target_world)[0, :, 0] for s in (first, a, b))
+  np.testing.assert_array_equal(ta[:2], t0[:2])
+  np.testing.assert_allclose(ta[2:, 0] - t0[2:, 0], 0.03, atol=1e-5)
+  np.testing.assert_array_equal(tb[:4], ta[:4])
+  np.testing.assert_allclose(tb[4:, 0] - t0[4:, 0], -0.02, atol=1e-5)
+  with pytest.raises(ValueError, match="not a re-plan phase"):
+    expert.replan(first, state, p1, R, phase=3)
+  calls = []
+  real = expert.replan
+  monkeypatch.setattr(expert, "replan", lambda s, st_, p, r, phase=None: calls.append(phase) or real(s, st_, p, r, phase))
+  experts.run(env, experts.seed_keys(SEEDS[:1]), record=False, expert=expert)
+  assert calls == [2, 4]
 
 
 def test_script_from_phases_shapes_and_errors():

@@ -30,8 +30,8 @@ Episode end. An episode ends once the task's success check (``EnvState.success``
 has held for ``settle_steps`` consecutive control steps while the plan's last
 phase is in force (so a place ends after the release, not when the cube first
 touches the plate), or at ``phase_end[-1]``. It is a success if the check holds
-at its end. A plan registered with a ``replan_phase`` is planned again when
-that phase begins (:meth:`Expert.replan`). :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
+at its end. A plan registered with a ``replan_phase`` (one phase index or
+several) is planned again when each of those phases begins (:meth:`Expert.replan`). :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
 successful environments into schema-valid episodes (failures are counted, not
 stored).
 
@@ -73,8 +73,8 @@ DEFAULT_SETTLE_STEPS = 5
 PlanFn = Callable[..., scripted.Script]
 
 _PLANS: dict[tuple[str, str], PlanFn] = {}
-#: (task, family) -> the phase from which the plan is re-planned on the state of that moment.
-_REPLAN: dict[tuple[str, str], int] = {}
+#: (task, family) -> the phases (ascending) from which the plan is re-planned on the state of that moment.
+_REPLAN: dict[tuple[str, str], tuple[int, ...]] = {}
 #: Modules whose import registers the built-in plans (loaded on first lookup).
 _BUILTIN_PLAN_MODULES = ("ucag_jax.data.plans_single_arm", "ucag_jax.data.plans_bimanual")
 
@@ -93,7 +93,7 @@ def _families(families: str | Sequence[str]) -> tuple[str, ...]:
 
 
 def register(task_name: str, families: str | Sequence[str], *,
-             replan_phase: int | None = None) -> Callable[[PlanFn], PlanFn]:
+             replan_phase: int | Sequence[int] | None = None) -> Callable[[PlanFn], PlanFn]:
   """Decorator: ``plan_fn`` is the expert plan of ``task_name`` on these embodiment families.
 
   Args:
@@ -105,13 +105,14 @@ def register(task_name: str, families: str | Sequence[str], *,
       again with the start anchors and the object poses of that moment, and
       its phases from ``replan_phase`` on replace the old ones (what has
       happened stays; see :meth:`Expert.replan`). For a second stage that
-      depends on where the first one left an object. None: planned once.
+      depends on where the first one left an object. A sequence of phase
+      indices re-plans at each of them in turn (each re-plan keeps every
+      phase before it, those of earlier re-plans included). None: planned once.
   """
   from ucag_jax.sim import tasks
   tasks.get_task(task_name)  # raises for unknown tasks, listing the known ones
   fams = _families(families)
-  if replan_phase is not None and int(replan_phase) < 1:
-    raise ValueError(f"replan_phase must be >= 1 (phase 0 is the first plan), got {replan_phase}")
+  phases = _replan_phases(replan_phase)
 
   def deco(fn: PlanFn) -> PlanFn:
     for f in fams:
@@ -119,13 +120,28 @@ def register(task_name: str, families: str | Sequence[str], *,
         raise ValueError(f"an expert plan for task {task_name!r} on family {f!r} is already registered "
                          f"({_PLANS[(task_name, f)].__module__}.{_PLANS[(task_name, f)].__name__})")
       _PLANS[(task_name, f)] = fn
-      if replan_phase is None:
+      if not phases:
         _REPLAN.pop((task_name, f), None)
       else:
-        _REPLAN[(task_name, f)] = int(replan_phase)
+        _REPLAN[(task_name, f)] = phases
     return fn
 
   return deco
+
+
+def _replan_phases(replan_phase) -> tuple[int, ...]:
+  """``register``'s ``replan_phase`` as a sorted tuple of distinct phase indices (empty: none)."""
+  if replan_phase is None:
+    return ()
+  raw = (replan_phase,) if np.ndim(replan_phase) == 0 else tuple(replan_phase)
+  phases = tuple(int(k) for k in raw)
+  if not phases:
+    raise ValueError("replan_phase: give None or at least one phase")
+  if min(phases) < 1:
+    raise ValueError(f"replan_phase must be >= 1 (phase 0 is the first plan), got {replan_phase}")
+  if len(set(phases)) != len(phases):
+    raise ValueError(f"replan_phase: phases repeat in {replan_phase}")
+  return tuple(sorted(phases))
 
 
 def _load_builtin_plans() -> None:
@@ -161,10 +177,17 @@ def get_plan(task_name: str, embodiment: str) -> PlanFn:
                    f"plans for that family: {have}") from None
 
 
-def get_replan_phase(task_name: str, embodiment: str) -> int | None:
-  """The ``replan_phase`` the plan of ``task_name`` on ``embodiment`` was registered with (None: none)."""
+def get_replan_phases(task_name: str, embodiment: str) -> tuple[int, ...]:
+  """The phases (ascending) at which the plan of ``task_name`` on ``embodiment`` is re-planned (empty: none)."""
   get_plan(task_name, embodiment)  # raises for a missing plan
-  return _REPLAN.get((task_name, embodiments.get(embodiment).family))
+  return _REPLAN.get((task_name, embodiments.get(embodiment).family), ())
+
+
+def get_replan_phase(task_name: str, embodiment: str) -> int | None:
+  """The first re-plan phase of the plan of ``task_name`` on ``embodiment`` (None: planned once;
+  :func:`get_replan_phases` gives all of them)."""
+  phases = get_replan_phases(task_name, embodiment)
+  return phases[0] if phases else None
 
 
 # ---- building scripts ----------------------------------------------------------------------------------
@@ -272,7 +295,8 @@ class Expert:
     self.task = env.task
     self.embodiment = self.scene.embodiment
     self.plan_fn = get_plan(self.task.name, self.embodiment)
-    self.replan_phase = get_replan_phase(self.task.name, self.embodiment)
+    self.replan_phases = get_replan_phases(self.task.name, self.embodiment)
+    self.replan_phase = self.replan_phases[0] if self.replan_phases else None  # the first (None: none)
     self.settle_steps = int(settle_steps)
     self.is_hand = self.scene.family == "human_hand"
     # The controller's own ArmPlans only set defaults the expert's scripts override.
@@ -293,32 +317,46 @@ class Expert:
     _, p1 = self.controller.anchors(state, obs)
     return self._plan(state.task, p1, jnp.asarray(obs.R_world), jnp.asarray(state.qpos))
 
-  def replan_step(self, scripts: scripted.Script) -> int | None:
-    """The control step at which :meth:`replan` is due (the start of phase ``replan_phase``), or None."""
-    if self.replan_phase is None:
-      return None
+  def replan_steps(self, scripts: scripted.Script) -> tuple[int, ...]:
+    """The control steps at which :meth:`replan` is due, one per ``replan_phases`` entry (the
+    start of that phase), ascending; empty for a plan made once."""
     ends = np.asarray(scripts.phase_end)
-    if self.replan_phase >= ends.shape[-1]:
-      raise ValueError(f"replan_phase {self.replan_phase} of {self.task.name!r} on {self.embodiment!r}: its plan "
-                       f"has only {ends.shape[-1]} phases")
-    at = ends[..., self.replan_phase - 1].reshape(-1)
-    if (at != at[0]).any():
-      raise ValueError("a re-planned task needs the same phase lengths in every environment")
-    return int(at[0])
+    out = []
+    for k in self.replan_phases:
+      if k >= ends.shape[-1]:
+        raise ValueError(f"replan_phase {k} of {self.task.name!r} on {self.embodiment!r}: its plan "
+                         f"has only {ends.shape[-1]} phases")
+      at = ends[..., k - 1].reshape(-1)
+      if (at != at[0]).any():
+        raise ValueError("a re-planned task needs the same phase lengths in every environment")
+      out.append(int(at[0]))
+    return tuple(out)
 
-  def replan(self, scripts: scripted.Script, state, p1_start: jax.Array, R_start: jax.Array) -> scripted.Script:
-    """``scripts`` with phases from ``replan_phase`` on planned again on ``state``'s object poses.
+  def replan_step(self, scripts: scripted.Script) -> int | None:
+    """The control step at which the first :meth:`replan` is due (the start of phase
+    ``replan_phase``), or None (:meth:`replan_steps` gives every one)."""
+    steps = self.replan_steps(scripts)
+    return steps[0] if steps else None
+
+  def replan(self, scripts: scripted.Script, state, p1_start: jax.Array, R_start: jax.Array,
+             phase: int | None = None) -> scripted.Script:
+    """``scripts`` with phases from ``phase`` on planned again on ``state``'s object poses.
 
     Args:
       scripts: the batch's current scripts (leading B).
       state: the batch's ``EnvState`` now (its ``qpos`` gives the object poses).
       p1_start: ``(B, 2, 3)`` the grasp anchors the first plan was made with (world, m).
       R_start: ``(B, 2, 3, 3)`` the manipulator frames it was made with.
+      phase: one of ``replan_phases``; default the first (``replan_phase``).
     """
-    if self.replan_phase is None:
+    if not self.replan_phases:
       return scripts
+    phase = self.replan_phase if phase is None else int(phase)
+    if phase not in self.replan_phases:
+      raise ValueError(f"phase {phase} is not a re-plan phase of {self.task.name!r} on {self.embodiment!r} "
+                       f"({self.replan_phases})")
     new = self._plan(state.task, jnp.asarray(p1_start), jnp.asarray(R_start), jnp.asarray(state.qpos))
-    return self._splice(scripts, new, self.replan_phase)
+    return self._splice(scripts, new, phase)
 
   def step(self, scripts: scripted.Script, state, obs, t: int):
     """One control step of every environment; returns the next ``EnvState``."""
@@ -415,7 +453,7 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
   obs = env.observe(state)
   scripts = expert.scripts(state, obs)
   p1_start, R_start = expert.controller.anchors(state, obs)[1], jnp.asarray(obs.R_world)  # what the plan saw
-  replan_at = expert.replan_step(scripts)
+  replan_at = dict(zip(expert.replan_steps(scripts), expert.replan_phases))  # control step -> phase
   phase_end = np.asarray(scripts.phase_end)
   n_max = int(phase_end[:, -1].max())
   last_start = phase_end[:, -2] if phase_end.shape[1] > 1 else np.zeros(B, np.int64)
@@ -439,8 +477,8 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
 
   snapshot(state, obs)
   for t in range(n_max):
-    if t == replan_at:
-      scripts = expert.replan(scripts, state, p1_start, R_start)
+    if t in replan_at:
+      scripts = expert.replan(scripts, state, p1_start, R_start, replan_at[t])
     state = expert.step(scripts, state, obs, t)
     obs = env.observe(state)
     snapshot(state, obs)
