@@ -433,9 +433,11 @@ def plan_tray_to_plate(scene, task, params, p1_world, R_world, qpos) -> scripted
 # heights), so the giver sets the object down upright on the table at the midline, lets go and
 # withdraws, and the receiver picks it up there. The set-down spot (world xy, per object: bread,
 # carton) lies in front of the tray (the layout moves the tray back for this task), where both
-# hands reach; the loaf's further forward, where the receiver's hand keeps its fingers pointing
-# forward (at x ~0.09 they turn inwards and push the loaf away as the hand closes).
-_HU_HANDOVER_XY_M = np.array([[0.115, 0.0], [0.10, 0.0]], np.float32)
+# hands reach, at x = 0.115, where the receiver's hand keeps its fingers pointing forward (at
+# x ~0.09 they turn inwards and push the loaf away as the hand closes). The carton, set down there
+# and dragged back a little by the withdrawing hand, rests at x ~0.08-0.105, 0.5-3 cm on the
+# receiver's side (seeds 0-39; set down at x = 0.10 it ended at x ~0.07, out of the receiver's reach).
+_HU_HANDOVER_XY_M = np.array([[0.115, 0.0], [0.115, 0.0]], np.float32)
 _HU_BACK_OFF_M = 0.06  # the giver's opened hand is first drawn back this far along its fingers (lifted or moved sideways it drags the object over)
 # Where the object's centre ends up, relative to the giver's p1 minus its grasp offset, once set
 # down and released, per object (bread, carton): along the giver's palm normal (towards the
@@ -456,13 +458,21 @@ _HU_GIVE_DZ_M = np.array([0.015, 0.0], np.float32)  # giver's grasp this much hi
 _HU_GIVE_RELEASE_DZ_M = np.array([0.02, 0.0], np.float32)  # released this much higher than _HU_RELEASE_DZ_M
 _HU_PUSH_M = np.array([0.03, 0.0], np.float32)  # open hand's target across (along its palm normal)
 _HU_PUSH_DZ_M = np.array([-0.02, 0.0], np.float32)  # and down
-_HU_PUSH_TILT_RAD = np.array([0.0, _HU_TILT_RAD], np.float32)  # its palm tilt while pushing and withdrawing
+_HU_PUSH_TILT_RAD = np.array([0.0, 0.0], np.float32)  # its palm tilt while pushing and withdrawing
 _HU_RELIEF_M = np.array([0.02, 0.0], np.float32)  # eased back from the push target (along -palm normal)
 _HU_PUSH_STEPS = 30
 _HU_RELIEF_STEPS = 10
 # The receiver's last phase (lifted, held): long enough for a hand near its reach, which lifts
 # slowly (the episode ends 5 steps after success in it).
 _HU_RECV_HOLD_STEPS = 40
+# The giver's palm tilt while it carries the object over, sets it down and lets go (its phases
+# _HU_GIVE_CARRY_PHASES), per object (bread, carton). The carton is carried with the palm upright:
+# held against a palm tilted 0.3 rad its top leans 10-20 deg towards the receiver once set down,
+# it rests on the open hand and is dragged 2-3.5 cm back onto the giver's side as the hand
+# withdraws (carton 50/105 with 0.3, 90/105 with 0.1, 94/105 with 0; seeds 0-199, with the
+# carton's set-down spot at x = 0.115). The loaf keeps _HU_TILT_RAD (with 0.15: bread 1/16, seeds 0-39).
+_HU_GIVE_CARRY_TILT_RAD = np.array([_HU_TILT_RAD, 0.0], np.float32)
+_HU_GIVE_CARRY_PHASES = (5, 6, 7)
 # How far the loaf turns in the giver's hand depends on its yaw relative to the fingers as it is
 # taken: ~50 deg when it points a few degrees the way it then turns (+z in the right hand), 60-65
 # deg when it points the other way (from there the drag no longer turns it back). The giver's hand
@@ -510,6 +520,7 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   role = lambda v_g, v_r: (jnp.where(giver == 0, v_g, v_r), jnp.where(giver == 1, v_g, v_r))
   home_g, home_r = p1_world[giver], p1_world[recv]
   T, Tp = _HU_TILT_RAD, jnp.asarray(_HU_PUSH_TILT_RAD)[obj]
+  Tc = jnp.asarray(_HU_GIVE_CARRY_TILT_RAD)[obj]
   seq = [  # (steps, giver target, giver γ, receiver target, receiver γ, max step, giver palm tilt)
       (1, home_g, 1.0, home_r, 1.0, 0.02, T),
       (24, at_g + _HU_ABOVE_M * _E_Z, 1.0, home_r, 1.0, 0.02, T),
@@ -538,6 +549,8 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   Rzg = jnp.array([[jnp.cos(psi_g), -jnp.sin(psi_g), 0.0], [jnp.sin(psi_g), jnp.cos(psi_g), 0.0], [0.0, 0.0, 1.0]])
   ph = _Phases(p1_world, R_world)
   for k, (steps, t_g, gam_g, t_r, gam_r, max_step, tilt_g) in enumerate(seq):
+    if k in _HU_GIVE_CARRY_PHASES:
+      tilt_g = Tc
     a_t, c_t = _hu_frames(R_world, tilt_g)
     if k < _HU_GIVE_YAW_PHASES:
       a_t, c_t = a_t @ Rzg.T, c_t @ Rzg.T
