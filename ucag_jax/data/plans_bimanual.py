@@ -546,7 +546,7 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   sgn = jnp.where(giver == 1, 1.0, -1.0)  # the way the loaf turns in the giver's hand (about +z: right hand)
   psi_g = jnp.clip(jnp.mod(yaw0 + np.pi / 2, np.pi) - np.pi / 2 - sgn * jnp.asarray(_HU_GIVE_YAW_BIAS_RAD)[obj],
                    -_HU_GIVE_YAW_MAX_RAD, _HU_GIVE_YAW_MAX_RAD) * jnp.asarray(_HU_GIVE_YAW_ON)[obj]
-  Rzg = jnp.array([[jnp.cos(psi_g), -jnp.sin(psi_g), 0.0], [jnp.sin(psi_g), jnp.cos(psi_g), 0.0], [0.0, 0.0, 1.0]])
+  Rzg = geometry.so3_exp(psi_g * _E_Z)  # the giver's hand turned by psi_g about world z
   ph = _Phases(p1_world, R_world)
   for k, (steps, t_g, gam_g, t_r, gam_r, max_step, tilt_g) in enumerate(seq):
     if k in _HU_GIVE_CARRY_PHASES:
