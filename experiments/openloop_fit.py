@@ -39,13 +39,6 @@ DOMAIN_ROBOT = {"single_arm": "panda", "bimanual": "aloha", "humanoid": "gr1"}
 BLOCKS = {"arm": ("left_arm", "right_arm", "waist"), "hand": ("left_hand", "right_hand")}
 
 
-def _block_mask(names) -> np.ndarray:
-  m = np.zeros(layout.COMMAND_DIM, bool)
-  for n in names:
-    m[layout.CMD_BLOCKS[n]] = True
-  return m
-
-
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   ap.add_argument("ckpt")
@@ -89,7 +82,7 @@ def main(argv=None):
           "hold": np.broadcast_to(np.asarray(b.state)[sel][:, None, :], tgt.shape),
       }
       for blk, names in BLOCKS.items():
-        m = cm[sel] & _block_mask(names)
+        m = cm[sel] & layout.command_block_mask(names)
         if not m.any():
           continue
         for k, p in preds.items():

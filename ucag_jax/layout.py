@@ -117,13 +117,18 @@ def _check_family(family: str) -> None:
 
 
 # ---- masks --------------------------------------------------------------------
+def command_block_mask(names) -> np.ndarray:
+  """``(80,)`` bool: every slot of the named :data:`CMD_BLOCKS` (e.g. ``("left_hand", "right_hand")``)."""
+  m = np.zeros(COMMAND_DIM, bool)
+  for name in names:
+    m[CMD_BLOCKS[name]] = True
+  return m
+
+
 def family_command_mask(family: str) -> np.ndarray:
   """``(80,)`` bool: every slot of the family's active blocks (Table A.3)."""
   _check_family(family)
-  m = np.zeros(COMMAND_DIM, bool)
-  for name in ACTIVE_CMD_BLOCKS[family]:
-    m[CMD_BLOCKS[name]] = True
-  return m
+  return command_block_mask(ACTIVE_CMD_BLOCKS[family])
 
 
 def command_mask(embodiment_name: str) -> np.ndarray:

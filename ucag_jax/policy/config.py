@@ -154,9 +154,18 @@ def _replace_checked(cfg: PolicyConfig, overrides: dict) -> PolicyConfig:
   return dataclasses.replace(cfg, **overrides)
 
 
+def parse_value(text: str):
+  """A command-line value: a Python literal (``64``, ``0.1``, ``(1, 2)``), ``true``/``false``/``none``
+  in any case, else the string itself."""
+  try:
+    return ast.literal_eval(text)
+  except (ValueError, SyntaxError):
+    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
+
+
 def parse_overrides(items) -> dict:
-  """``["width=64", "prior=analytic"]`` → ``{"width": 64, "prior": "analytic"}`` (values are Python
-  literals, else strings), for command lines; :func:`get_config` checks the keys.
+  """``["width=64", "prior=analytic"]`` → ``{"width": 64, "prior": "analytic"}`` (values by
+  :func:`parse_value`), for command lines; :func:`get_config` checks the keys.
 
   Raises:
     ValueError: an item that is not ``key=value``.
@@ -166,10 +175,7 @@ def parse_overrides(items) -> dict:
     k, sep, v = str(item).partition("=")
     if not sep or not k.strip():
       raise ValueError(f"PolicyConfig override {item!r} is not key=value (e.g. width=64, prior=analytic)")
-    try:
-      out[k.strip()] = ast.literal_eval(v.strip())
-    except (ValueError, SyntaxError):
-      out[k.strip()] = v.strip()
+    out[k.strip()] = parse_value(v.strip())
   return out
 
 

@@ -31,7 +31,6 @@ from typing import Optional
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ucag_jax import layout
 from ucag_jax import translation
@@ -86,9 +85,7 @@ def analytic_prior(g_BxHx30, g_mask_BxHx30, state_Bx80, slot_mask_Bx80, T_Bx4x4,
   Returns:
     ``(B, H, 80)`` float32, zero outside ``slot_mask``.
   """
-  hand = np.zeros(layout.COMMAND_DIM, bool)
-  for name in ("left_hand", "right_hand"):
-    hand[layout.CMD_BLOCKS[name]] = True
+  hand = layout.command_block_mask(("left_hand", "right_hand"))
 
   def one(g, m, s, sm, T, J):
     u, _ = translation.translate(g, s, T, J, state_mask=sm, motion_mask=m)

@@ -25,7 +25,6 @@ runs. Optimiser state starts fresh in every stage (only params carry over).
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import importlib
 import os
@@ -170,14 +169,6 @@ class TrainConfig:
 _RESERVED = {"stage", "config", "policy", "data"}
 
 
-def _value(text: str) -> Any:
-  try:
-    return ast.literal_eval(text)
-  except (ValueError, SyntaxError):
-    low = text.lower()
-    return {"true": True, "false": False, "none": None}.get(low, text)
-
-
 def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
   """Apply ``key=value`` overrides.
 
@@ -193,7 +184,7 @@ def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
     if "=" not in item:
       raise ValueError(f"override {item!r} is not key=value (e.g. steps=100, width=64, data.colour_jitter=0)")
     k, v = item.split("=", 1)
-    k, val = k.strip(), _value(v.strip())
+    k, val = k.strip(), pconfig.parse_value(v.strip())
     if k.startswith("data."):
       dat[k[5:]] = val
     elif k.startswith("policy.") or (k in policy_fields and k not in train_fields):
