@@ -4,7 +4,10 @@
 
 CPU: the C backend at batch 1..16; GPU: MJX at 256.. (``--backend mjx --batches 256,1024``).
 A fresh policy of ``--config`` (throughput does not depend on its weights); the first run
-of each batch size is a warm-up (compile) and is not timed.
+of each batch size is a warm-up (compile) and is not timed. Columns: ``env steps/s`` is the
+whole ``rollout.evaluate`` call (host-side reset and setup included); ``reset s`` is that host
+setup (``rollout.start``) timed on its own afterwards, and ``loop env steps/s`` the closed loop
+without it (what a longer episode approaches).
 """
 
 import argparse
@@ -36,7 +39,7 @@ def main():
   ep_len = rollout.MAX_STEPS["single_arm"]
   print(f"backend {backend}, device {jax.devices()[0].device_kind}, {a.config} policy {' '.join(a.set)}, {a.size}px x "
         f"{len(env.camera_ids)} views, k={a.k}, {a.steps} steps timed, episode = {ep_len} steps")
-  print(f"| batch | env steps/s | episodes/hour |\n|---:|---:|---:|")
+  print("| batch | env steps/s | episodes/hour | reset s | loop env steps/s |\n|---:|---:|---:|---:|---:|")
   for B in batches:
     seeds = list(range(B))
     rollout.evaluate(env, pol, seeds, max_steps=a.steps)  # warm-up (compile; MJX compiles per scan length)
@@ -44,7 +47,11 @@ def main():
     rollout.evaluate(env, pol, seeds, max_steps=a.steps)
     dt = time.perf_counter() - t0
     sps = B * a.steps / dt
-    print(f"| {B} | {sps:.1f} | {3600 * sps / ep_len:.0f} |", flush=True)
+    t0 = time.perf_counter()
+    jax.block_until_ready(rollout.start(env, seeds)[0])
+    t_reset = time.perf_counter() - t0
+    loop_sps = B * a.steps / max(dt - t_reset, 1e-9)
+    print(f"| {B} | {sps:.1f} | {3600 * sps / ep_len:.0f} | {t_reset:.1f} | {loop_sps:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
