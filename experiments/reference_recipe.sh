@@ -61,6 +61,7 @@ EVAL_PARTS=${EVAL_PARTS:-6}
 EVAL_LIMIT_S=${EVAL_LIMIT_S:-300}
 EVAL_ARGS=${EVAL_ARGS:---suite all --full}
 BENCH_EVAL_BATCHES=${BENCH_EVAL_BATCHES:-256,4096,16384}
+BENCH_EVAL_STEPS=${BENCH_EVAL_STEPS:-40}  # control steps timed per batch size (the warm-up runs as many)
 PHASES=${*:-data bench train export eval}
 NCPU=$(nproc)
 mkdir -p "$R/logs"
@@ -69,7 +70,7 @@ mkdir -p "$R/logs"
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$R/jax_cache}
 rm -f "$R/exit_code"
 trap 'echo $? > "$R/exit_code"' EXIT  # a watcher knows the recipe has ended, and how
-set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|POLICY|S1|S2|S3|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
+set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|BENCH_EVAL_STEPS|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|POLICY|S1|S2|S3|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
 
 say() { echo "[recipe $(date +%H:%M:%S)] $*"; }
 TASKSET=$(command -v taskset || true)  # pin processes to cores where taskset exists
@@ -90,7 +91,7 @@ if has bench || has bench_eval; then
   EC="$((NCPU - 2))-$((NCPU - 1))"; has bench || EC="$(( (2 * LANES) % NCPU ))-$((NCPU - 1))"
   say "bench: bench_eval (mjx, $BENCH_EVAL_BATCHES) in the background${BT:+, cores $EC}"
   timeout "$BENCH_LIMIT_S" ${BT:+$BT -c "$EC"} $PY experiments/bench_eval.py \
-    --backend mjx --config "$CONFIG" --size 64 --batches "$BENCH_EVAL_BATCHES" --steps 40 --set "${POLICY_KV[@]}" \
+    --backend mjx --config "$CONFIG" --size 64 --batches "$BENCH_EVAL_BATCHES" --steps "$BENCH_EVAL_STEPS" --set "${POLICY_KV[@]}" \
     > "$R/bench_eval_mjx.md" 2> "$R/logs/bench_eval.log" &
   bench_pids+=($!)
 fi
