@@ -462,6 +462,15 @@ _HU_PUSH_TILT_RAD = np.array([0.0, 0.0], np.float32)  # its palm tilt while push
 _HU_RELIEF_M = np.array([0.02, 0.0], np.float32)  # eased back from the push target (along -palm normal)
 _HU_PUSH_STEPS = 30
 _HU_RELIEF_STEPS = 10
+# A loaf the push turned on past ~60 deg lies across the midline (yaw 70-85 deg at the re-plan,
+# ~1 in 9 loaves) and the receiver takes it by its end, across the loaf's 4 cm width: aimed at its
+# centre, its descending hand pushes the loaf 3-4 cm towards the giver and closes on its end (3/11
+# of those in seeds 0-99 held). Aimed _HU_RECV_END_M from the centre towards its own end: 8/11 (by
+# 0 / 1 / 1.5 / 2 / 2.5 / 3.5 cm: 3 / 6 / 8 / 7 / 5 / 3 of 11; further out the thumb, 2 cm past p1,
+# comes down on the loaf). A loaf counts as across when its axis is within 35 deg of the
+# receiver's palm normal (_HU_RECV_ACROSS_RAD).
+_HU_RECV_END_M = 0.015
+_HU_RECV_ACROSS_RAD = np.radians(55.0)  # the loaf's axis at least this far from world x
 # The receiver's last phase (lifted, held): long enough for a hand near its reach, which lifts
 # slowly (the episode ends 5 steps after success in it).
 _HU_RECV_HOLD_STEPS = 40
@@ -515,6 +524,12 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   expected = spot + creep[1] * _E_X
   down = jnp.linalg.norm((pos - spot)[:2]) < _HU_HANDOVER_NEAR_M
   at_r = jnp.where(down, pos.at[2].set(rest_z), expected) + off_r
+  n_r = _pick([R_world[0, :, 0], R_world[1, :, 0]], recv).at[2].set(0.0)
+  n_r = n_r / geometry.safe_norm(n_r, keepdims=True)  # safe: the palm normal is near horizontal
+  u = jnp.stack([jnp.cos(yaw0), jnp.sin(yaw0), jnp.zeros(())])  # the loaf's axis (where it lies)
+  along_n = jnp.sum(u * n_r)
+  across = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & down & (obj == 0)
+  at_r = at_r - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
   a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
   role = lambda v_g, v_r: (jnp.where(giver == 0, v_g, v_r), jnp.where(giver == 1, v_g, v_r))
