@@ -176,9 +176,10 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
   ctrl = np.broadcast_to(env.scene.home_ctrl, (B, env.model.nu)).astype(np.float64).copy()
   info = scene_info(env)
   T0, K0 = _view0(env, env.scene.home_qpos)
+  T0_inv = np.asarray(geometry.se3_inverse(jnp.asarray(T0)))  # once: host-side work is per env below
   cfg = env.render_config
   rm = env.render_model
-  setups, texts = [], []
+  setups, texts, key_seed, key_family = [], [], [], []
   robot = env.robot
   adr = np.asarray(robot.slot_qpos_adr)
   cmask = np.asarray(robot.command_mask)
@@ -209,12 +210,17 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
           qpos[b][a:a + 7] = oq[i]
     text, tmask = schema.text_bytes(es.instruction)
     texts.append(es.instruction)
-    delta = np.asarray(geometry.se3_inverse(jnp.asarray(T0)) @ es.T_world_cam)
-    key = (p or perturb_lib.Perturbation("noise", 0.0, seeds[b])).key()
+    delta = T0_inv @ np.asarray(es.T_world_cam, np.float64)
+    q = p or perturb_lib.Perturbation("noise", 0.0, seeds[b])
+    key_seed.append(q.seed)
+    key_family.append(perturb_lib.FAMILIES.index(q.family))
     setups.append(EvalSetup(cam_delta=delta.astype(np.float32), K0=np.asarray(es.K, np.float32),
                             lights=jax.tree_util.tree_map(np.asarray, es.lights),
                             geom_rgba=np.asarray(es.render_model.geom_rgba, np.float32),
-                            text=np.asarray(text), text_mask=np.asarray(tmask), post_key=np.asarray(key)))
+                            text=np.asarray(text), text_mask=np.asarray(tmask), post_key=None))
+  # Perturbation.key() of every episode in one batched call (one dispatch, not B).
+  post_keys = np.asarray(perturb_lib.batch_keys(np.asarray(key_seed, np.int64), np.asarray(key_family)))
+  setups = [dataclasses.replace(su, post_key=post_keys[b]) for b, su in enumerate(setups)]
   setup = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *setups)
   if env.backend == "mjx":
     reset = _cached(("mjx_reset", id(env)),

@@ -138,6 +138,27 @@ class Perturbation:
     return jax.random.fold_in(jax.random.PRNGKey(self.seed), FAMILIES.index(self.family))
 
 
+def batch_keys(seeds, family_index) -> jax.Array:
+  """:meth:`Perturbation.key` of many episodes at once.
+
+  Args:
+    seeds: ``(B,)`` integer seeds (``0 <= seed < 2**32``).
+    family_index: ``(B,)`` indices into :data:`FAMILIES`.
+
+  Returns:
+    ``(B, 2)`` uint32 keys, equal row by row to ``Perturbation(FAMILIES[f], s, seed).key()``.
+  """
+  seeds = np.asarray(seeds, np.int64)
+  if seeds.size and (seeds.min() < 0 or seeds.max() >= 2**32):
+    raise ValueError(f"seeds must be in [0, 2**32), got range [{seeds.min()}, {seeds.max()}]")
+  return _batch_keys(jnp.asarray(seeds.astype(np.uint32)), jnp.asarray(np.asarray(family_index, np.int32)))
+
+
+@jax.jit
+def _batch_keys(seeds_u32, family_index):
+  return jax.vmap(lambda s, f: jax.random.fold_in(jax.random.PRNGKey(s), f))(seeds_u32, family_index)
+
+
 @_pytree.dataclass
 class EpisodeSetup:
   """What one evaluation episode starts from: the pieces perturbations change.
