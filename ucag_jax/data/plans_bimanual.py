@@ -490,6 +490,18 @@ _HU_GIVE_CARRY_PHASES = (5, 6, 7)
 _HU_GIVE_YAW_ON = np.array([1.0, 0.0], np.float32)
 _HU_GIVE_YAW_BIAS_RAD = np.array([0.05, 0.0], np.float32)
 _HU_GIVE_YAW_MAX_RAD = 0.35  # the loaf starts within 0.2 rad of x
+# The carton (square: its yaw taken modulo 90 deg) tips 12-30 deg in the giver's hand, and falls
+# when set down or lies out of the receiver's reach, when it starts within a band of yaws
+# relative to the fingers, a different band for each hand (the hands are not mirror images):
+# start yaws (signed the way the loaf turns, +z in the right hand) of -5..+10 deg for the right
+# hand (5 of its 10 such cartons failed in seeds 0-199, 5 of the carton's 11 failures), -36..-23
+# deg for the left (5 of 7). There the giver's hand is turned about z while it comes down and
+# closes so that the carton points _HU_GIVE_CARTON_REL_RAD against that way, relative to the
+# fingers: it tips ~5 deg instead (now 10 of 10 and 6 of 7). Elsewhere the hand is not turned
+# (turned for every carton towards one relative yaw, 35 deg, with the turn clipped to 20 deg, it
+# knocks cartons over as it comes down: carton 73/105).
+_HU_GIVE_CARTON_BAND_RAD = np.radians(np.array([[-36.0, -23.0], [-5.0, 10.0]], np.float32))  # per giver (left, right)
+_HU_GIVE_CARTON_REL_RAD = np.radians(20.0)
 _HU_GIVE_YAW_PHASES = 4
 
 
@@ -561,6 +573,11 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   sgn = jnp.where(giver == 1, 1.0, -1.0)  # the way the loaf turns in the giver's hand (about +z: right hand)
   psi_g = jnp.clip(jnp.mod(yaw0 + np.pi / 2, np.pi) - np.pi / 2 - sgn * jnp.asarray(_HU_GIVE_YAW_BIAS_RAD)[obj],
                    -_HU_GIVE_YAW_MAX_RAD, _HU_GIVE_YAW_MAX_RAD) * jnp.asarray(_HU_GIVE_YAW_ON)[obj]
+  w = jnp.mod(yaw0 + np.pi / 4, np.pi / 2) - np.pi / 4  # the carton's yaw modulo its square's symmetry
+  band = jnp.asarray(_HU_GIVE_CARTON_BAND_RAD)[giver]
+  turn_c = (sgn * w >= band[0]) & (sgn * w <= band[1]) & (obj == 1)
+  psi_c = jnp.clip(w + sgn * _HU_GIVE_CARTON_REL_RAD, -_HU_GIVE_YAW_MAX_RAD, _HU_GIVE_YAW_MAX_RAD)
+  psi_g = jnp.where(turn_c, psi_c, psi_g)
   Rzg = geometry.so3_exp(psi_g * _E_Z)  # the giver's hand turned by psi_g about world z
   ph = _Phases(p1_world, R_world)
   for k, (steps, t_g, gam_g, t_r, gam_r, max_step, tilt_g) in enumerate(seq):
