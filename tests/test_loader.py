@@ -51,6 +51,23 @@ def test_generator_counts_and_resumes(mixture):
   assert "| panda | pick_cube |" in table and "hours" in table
 
 
+def test_parallel_generators_take_over_unclaimed_shards_and_skip_claimed_ones(tmp_path):
+  import fcntl
+  kw = dict(embodiments=("panda",), episodes=2, per_shard=1, backend="c", image_size=16, progress=False,
+            tasks=("pick_cube",))
+  first, second = (j.shard for j in generate.plan_jobs(("panda",), 2, 1, ("pick_cube",)))
+  (tmp_path / "claims").mkdir()
+  with open(tmp_path / "claims" / f"{first}.lock", "a") as held:  # another generator is making `first`
+    fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    stats = generate.generate(tmp_path, part=(1, 2), **kw)  # its own block: `second` only
+    assert [s["stored"] for s in stats] == [1]
+    assert store.shard_complete(tmp_path, second) and not store.shard_complete(tmp_path, first)
+  # The claim is released (as when its process dies): part 1 takes `first` over from part 0's block.
+  stats = generate.generate(tmp_path, part=(1, 2), **kw)
+  assert store.shard_complete(tmp_path, first) and len(stats) == 2  # its own (from disk) and the one it made
+  assert generate.generate(tmp_path, part=(0, 2), **kw) == [stats[1]]  # part 0: its shard is done, by part 1
+
+
 def test_batch_shapes_and_determinism(mixture_loader):
   b1, b2 = mixture_loader.batch(5), mixture_loader.batch(5)
   schema.check_batch(b1)

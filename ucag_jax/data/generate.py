@@ -14,10 +14,16 @@ statistics are read back from ``stats/<shard>.json``. At the end it prints the
 per-task expert success and the hours of demonstration per embodiment (the
 paper's Table 1).
 
-``--part I/N`` makes the I-th of N contiguous blocks of the shards, so N
-processes (each pinned to a few cores) fill one store together (the index is
-written under a lock); ``--report`` prints the tables of what is on disk
-without generating anything.
+``--part I/N`` lets N processes (each pinned to a few cores) fill one store
+together (the index is written under a lock). Process I makes the I-th of N
+contiguous blocks of the shards first, then takes over shards of the other
+blocks that nobody has started, from the end of the list backwards, so that
+a process whose tasks are quick helps the slow ones. A shard is claimed
+through an exclusive lock on ``claims/<shard>.lock`` (fcntl; released when
+the shard is written or its process dies), so no shard is made twice and a
+killed process's shards are free for the next run. The processes must share
+one machine. ``--report`` prints the tables of what is on disk without
+generating anything.
 
 ``--scale`` multiplies the episode counts (the default makes what this 2-core
 CPU generates in about 10 minutes; use e.g. ``--scale 20`` on a GPU machine
@@ -28,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import dataclasses
 import json
 import os
@@ -152,24 +159,65 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
              progress: bool = True, tasks=None, part: tuple[int, int] | None = None) -> list[dict]:
   """Make (or complete) the mixture under ``root``; returns the per-shard statistics.
 
-  ``part=(i, n)``: only the i-th of n contiguous blocks of the shards (parallel generators).
+  ``part=(i, n)``: the i-th of n parallel generators (module docstring): its own
+  contiguous block of the shards, then unclaimed shards of the others. The
+  statistics returned are those of its own block and of the shards it made.
   """
   from tqdm import tqdm
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
   n = max(1, int(round(episodes * scale)))
   jobs = plan_jobs(embodiments, n, per_shard, tasks)
+  own = jobs
   if part is not None:
-    jobs = _parts.block(jobs, *part)
+    own = _parts.block(jobs, *part)
+    mine = {j.shard for j in own}
+    jobs = own + [j for j in reversed(jobs) if j.shard not in mine]  # then help the others, from the end
+  own_shards = {j.shard for j in own}
   all_stats, envs_cache = [], {}
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
   for job in bar:
     bar.set_postfix_str(job.shard)
     if _shard_done(root, job.shard):
-      all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))  # resumed: complete on disk
+      if job.shard in own_shards:  # resumed: complete on disk
+        all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))
       continue
-    all_stats.append(run_job(job, root, backend, image_size, envs_cache))
+    with _claim(root, job.shard, shared=part is not None) as held:
+      if not held:  # another generator is making it
+        continue
+      if _shard_done(root, job.shard):  # finished while we waited for the lock
+        if job.shard in own_shards:
+          all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))
+        continue
+      all_stats.append(run_job(job, root, backend, image_size, envs_cache))
   return all_stats
+
+
+@contextlib.contextmanager
+def _claim(root: pathlib.Path, shard: str, shared: bool = True):
+  """Yields True while this process holds ``shard`` (an exclusive, non-blocking
+  ``fcntl.flock`` on ``claims/<shard>.lock``, which the OS drops if the process
+  dies), False if another process holds it. ``shared=False`` (one generator) or
+  no fcntl: always True."""
+  try:
+    import fcntl  # noqa: PLC0415
+  except ImportError:  # not POSIX: one generator per store
+    fcntl = None
+  if not shared or fcntl is None:
+    yield True
+    return
+  path = root / "claims" / f"{shard}.lock"
+  path.parent.mkdir(parents=True, exist_ok=True)
+  with open(path, "a") as f:
+    try:
+      fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+      yield False
+      return
+    try:
+      yield True
+    finally:
+      fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
 def report(stats: list[dict]) -> str:
@@ -237,7 +285,8 @@ def main(argv=None) -> int:
   ap.add_argument("--image-size", type=int, default=64)
   ap.add_argument("--tasks", default="", help="comma-separated task names (default: every demo task)")
   ap.add_argument("--no-progress", action="store_true")
-  ap.add_argument("--part", default=None, help="I/N: generate the I-th of N blocks of shards (0-based)")
+  ap.add_argument("--part", default=None, help="I/N: the I-th of N generators filling one store (0-based): its block of shards, "
+                  "then shards the others have not started")
   ap.add_argument("--report", action="store_true", help="print the tables of what is on disk; generate nothing")
   args = ap.parse_args(argv)
   embs = tuple(e for e in args.embodiments.split(",") if e)
