@@ -404,10 +404,9 @@ def test_apply_changes_only_its_family(scene):
 
 
 def test_batch_keys_equal_each_perturbations_key():
-  seeds = [0, 1, 7, 12_345, 2**31 + 5, 2**32 - 1]
+  # the generator's seeds (shard hash x 10,000 + attempt) pass 2**32
+  seeds = [0, 1, 7, 12_345, 2**31 + 5, 2**32 - 1, 2**32, 16_351_300_001, -1, -2**40]
   fams = [i % len(P.FAMILIES) for i in range(len(seeds))]
   got = np.asarray(P.batch_keys(seeds, fams))
   want = np.stack([np.asarray(P.Perturbation(P.FAMILIES[f], 0.5, s).key()) for s, f in zip(seeds, fams)])
   np.testing.assert_array_equal(got, want)
-  with pytest.raises(ValueError, match="seeds must be in"):
-    P.batch_keys([-1], [0])

@@ -142,21 +142,22 @@ def batch_keys(seeds, family_index) -> jax.Array:
   """:meth:`Perturbation.key` of many episodes at once.
 
   Args:
-    seeds: ``(B,)`` integer seeds (``0 <= seed < 2**32``).
+    seeds: ``(B,)`` integer seeds, any int64 (as ``PRNGKey``: their low 32
+      bits, and the high 32 bits too when ``jax_enable_x64`` is on).
     family_index: ``(B,)`` indices into :data:`FAMILIES`.
 
   Returns:
     ``(B, 2)`` uint32 keys, equal row by row to ``Perturbation(FAMILIES[f], s, seed).key()``.
   """
-  seeds = np.asarray(seeds, np.int64)
-  if seeds.size and (seeds.min() < 0 or seeds.max() >= 2**32):
-    raise ValueError(f"seeds must be in [0, 2**32), got range [{seeds.min()}, {seeds.max()}]")
-  return _batch_keys(jnp.asarray(seeds.astype(np.uint32)), jnp.asarray(np.asarray(family_index, np.int32)))
+  u = np.asarray(seeds, np.int64).view(np.uint64)
+  hi = u >> np.uint64(32) if jax.config.jax_enable_x64 else np.zeros_like(u)
+  raw = np.stack([hi, u & np.uint64(0xFFFFFFFF)], axis=-1).astype(np.uint32)  # PRNGKey(seed)
+  return _batch_keys(jnp.asarray(raw), jnp.asarray(np.asarray(family_index, np.int32)))
 
 
 @jax.jit
-def _batch_keys(seeds_u32, family_index):
-  return jax.vmap(lambda s, f: jax.random.fold_in(jax.random.PRNGKey(s), f))(seeds_u32, family_index)
+def _batch_keys(raw_keys, family_index):
+  return jax.vmap(jax.random.fold_in)(raw_keys, family_index)
 
 
 @_pytree.dataclass
