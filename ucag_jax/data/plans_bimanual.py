@@ -471,6 +471,12 @@ _HU_RELIEF_STEPS = 10
 # receiver's palm normal (_HU_RECV_ACROSS_RAD).
 _HU_RECV_END_M = 0.015
 _HU_RECV_ACROSS_RAD = np.radians(55.0)  # the loaf's axis at least this far from world x
+# The receiver takes a loaf lying along x _HU_RECV_DZ_M higher than _HU_GRASP: it still turns
+# ~50-60 deg in the hand, but its centre ends 4-5.5 cm from p1 instead of 6.2-7.6 cm (the check
+# allows 7 cm), and a loaf within ~1 cm of the midline no longer holds the descending hand 3 cm up
+# on its top, which then lifted at its reach drifting 4-8 cm back and out (loaves of seeds 0-199:
+# by +0 / 2 / 2.5 / 3 / 3.5 cm, 59 / 68 / 70 / 67 / 54 of 95; -0.5 cm: 5/16 of seeds 0-39, from 12).
+_HU_RECV_DZ_M = 0.025
 # The receiver's last phase (lifted, held): long enough for a hand near its reach, which lifts
 # slowly (the episode ends 5 steps after success in it).
 _HU_RECV_HOLD_STEPS = 40
@@ -541,6 +547,7 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   u = jnp.stack([jnp.cos(yaw0), jnp.sin(yaw0), jnp.zeros(())])  # the loaf's axis (where it lies)
   along_n = jnp.sum(u * n_r)
   across = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & down & (obj == 0)
+  at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_DZ_M, 0.0) * _E_Z
   at_r = at_r - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
   a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
