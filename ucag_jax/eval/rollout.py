@@ -179,13 +179,17 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
   T0_inv = np.asarray(geometry.se3_inverse(jnp.asarray(T0)))  # once: host-side work is per env below
   cfg = env.render_config
   rm = env.render_model
-  setups, texts, key_seed, key_family = [], [], [], []
+  setups, texts = [], []
   robot = env.robot
   adr = np.asarray(robot.slot_qpos_adr)
   cmask = np.asarray(robot.command_mask)
   obj_adr = list(env.static.object_qpos_adr)
+  eps_p = [episode_perturbation(perturbation, s) for s in seeds]
+  keyed = [p or perturb_lib.Perturbation("noise", 0.0, s) for p, s in zip(eps_p, seeds)]
+  post_keys = np.asarray(perturb_lib.batch_keys(  # every episode's Perturbation.key() in one call
+      np.asarray([q.seed for q in keyed], np.int64), np.asarray([perturb_lib.FAMILIES.index(q.family) for q in keyed])))
   for b in range(B):
-    p = episode_perturbation(perturbation, seeds[b])
+    p = eps_p[b]
     one = jax.tree_util.tree_map(lambda x: x[b], params)
     task_text = env.task.instruction(one, 0) if instructions is None else instructions[b]
     es = perturb_lib.EpisodeSetup(
@@ -211,16 +215,10 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
     text, tmask = schema.text_bytes(es.instruction)
     texts.append(es.instruction)
     delta = T0_inv @ np.asarray(es.T_world_cam, np.float64)
-    q = p or perturb_lib.Perturbation("noise", 0.0, seeds[b])
-    key_seed.append(q.seed)
-    key_family.append(perturb_lib.FAMILIES.index(q.family))
     setups.append(EvalSetup(cam_delta=delta.astype(np.float32), K0=np.asarray(es.K, np.float32),
                             lights=jax.tree_util.tree_map(np.asarray, es.lights),
                             geom_rgba=np.asarray(es.render_model.geom_rgba, np.float32),
-                            text=np.asarray(text), text_mask=np.asarray(tmask), post_key=None))
-  # Perturbation.key() of every episode in one batched call (one dispatch, not B).
-  post_keys = np.asarray(perturb_lib.batch_keys(np.asarray(key_seed, np.int64), np.asarray(key_family)))
-  setups = [dataclasses.replace(su, post_key=post_keys[b]) for b, su in enumerate(setups)]
+                            text=np.asarray(text), text_mask=np.asarray(tmask), post_key=post_keys[b]))
   setup = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *setups)
   if env.backend == "mjx":
     reset = _cached(("mjx_reset", id(env)),
