@@ -13,7 +13,8 @@
 #             benchmark); each stage is stopped by time_limit_s = 2 x budget + 60 s at the latest
 #   export -> $R/reference.npz (bfloat16 params, python -m ucag_jax.train.export)
 #   eval   -> every suite in full (50 episodes an item) on the C backend with the policy on the GPU,
-#             EVAL_PARTS processes (python -m ucag_jax.eval --part I/N), then --merge
+#             EVAL_PARTS processes (python -m ucag_jax.eval --part I/N --claims DIR: a part done with its
+#             block takes over the others' unstarted items), then --merge
 #
 #   bash experiments/reference_recipe.sh [phase ...]      # default: data bench train export eval
 #
@@ -161,10 +162,11 @@ fi
 if has eval; then
   say "eval: $EVAL_ARGS, $EVAL_PARTS parts, at most $EVAL_LIMIT_S s"
   per=$((NCPU / EVAL_PARTS)); [[ $per -lt 1 ]] && per=1
+  rm -rf "$R/eval/claims"  # the parts share the items through it (a part done early takes over unstarted ones)
   for ((i = 0; i < EVAL_PARTS; i++)); do
     lo=$(( (i * per) % NCPU )); hi=$(( lo + per - 1 ))
     timeout "$EVAL_LIMIT_S" ${TASKSET:+$TASKSET -c "$lo-$hi"} $PY -m ucag_jax.eval --ckpt "$R/reference.npz" --backend c \
-      $EVAL_ARGS --videos 1 --part "$i/$EVAL_PARTS" --out "$R/eval/part$i" > "$R/logs/eval_$i.log" 2>&1 &
+      $EVAL_ARGS --videos 1 --part "$i/$EVAL_PARTS" --claims "$R/eval/claims" --out "$R/eval/part$i" > "$R/logs/eval_$i.log" 2>&1 &
   done
   wait
   parts=(); for ((i = 0; i < EVAL_PARTS; i++)); do

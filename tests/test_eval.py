@@ -129,6 +129,27 @@ def test_parts_merge_into_the_suites_order(tmp_path):
     cli.parse_part("2")
 
 
+def test_parts_with_claims_take_over_unstarted_items(tmp_path):
+  """``--claims``: a part that finishes its block evaluates the others' unstarted items, each once."""
+  from ucag_jax import _parts
+  from ucag_jax.eval import __main__ as cli
+  from ucag_jax.eval import report, suites
+  common = ["--mode", "oracle", "--suite", "single_arm,human_only", "--episodes", "1", "--max-steps", "2",
+            "--videos", "0", "--image-size", "16", "--backend", "c", "--claims", str(tmp_path / "claims")]
+  items = [(s.name, i) for s in suites.resolve("single_arm,human_only") for i in s.items]
+  held_name, held_item = _parts.block(items, 0, 2)[0]  # part 0 is busy with its first item
+  with _parts.claim(tmp_path / "claims" / f"{cli._file_key(held_name, held_item)}.lock") as held:
+    assert held
+    assert cli.main(common + ["--part", "1/2", "--out", str(tmp_path / "p1")]) == 0
+  rows1, _ = report.read_rows(str(tmp_path / "p1"))
+  assert len(rows1) == len(items) - 1  # its own 3, then part 0's other one; not the claimed one
+  assert cli.main(common + ["--part", "0/2", "--out", str(tmp_path / "p0")]) == 0
+  rows0, _ = report.read_rows(str(tmp_path / "p0"))
+  assert [(r.suite, r.task) for r in rows0] == [(held_name, held_item.task)]  # only what was left
+  with pytest.raises(SystemExit, match="--claims needs --part"):
+    cli.main(common)
+
+
 _SHARDED_EVAL = """
 import jax, numpy as np
 from ucag_jax.eval import policies, rollout

@@ -265,6 +265,11 @@ def test_generator_parts_cover_every_shard_once(mixture):
   for n in (1, 3, 7, len(jobs) + 2):
     parts = [_parts.block(jobs, i, n) for i in range(n)]
     assert sum(parts, []) == jobs and max(map(len, parts)) - min(map(len, parts)) <= 1
+    for i in range(n):  # its own block first, then every other shard once, from the end
+      order = _parts.steal_order(jobs, i, n)
+      assert order[:len(parts[i])] == parts[i] and sorted(map(jobs.index, order)) == list(range(len(jobs)))
+      rest = [jobs.index(j) for j in order[len(parts[i]):]]
+      assert rest == sorted(rest, reverse=True)
   with pytest.raises(ValueError, match="0 <= i < n"):
     _parts.block(jobs, 3, 3)
   assert _parts.parse("2/5") == (2, 5)

@@ -171,8 +171,7 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   own = jobs
   if part is not None:
     own = _parts.block(jobs, *part)
-    mine = {j.shard for j in own}
-    jobs = own + [j for j in reversed(jobs) if j.shard not in mine]  # then help the others, from the end
+    jobs = _parts.steal_order(jobs, *part)  # then help the others, from the end
   own_shards = {j.shard for j in own}
   all_stats, envs_cache = [], {}
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
@@ -182,7 +181,8 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
       if job.shard in own_shards:  # resumed: complete on disk
         all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))
       continue
-    with _claim(root, job.shard, shared=part is not None) as held:
+    claim = _parts.claim(root / "claims" / f"{job.shard}.lock") if part is not None else contextlib.nullcontext(True)
+    with claim as held:
       if not held:  # another generator is making it
         continue
       if _shard_done(root, job.shard):  # finished while we waited for the lock
@@ -191,33 +191,6 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
         continue
       all_stats.append(run_job(job, root, backend, image_size, envs_cache))
   return all_stats
-
-
-@contextlib.contextmanager
-def _claim(root: pathlib.Path, shard: str, shared: bool = True):
-  """Yields True while this process holds ``shard`` (an exclusive, non-blocking
-  ``fcntl.flock`` on ``claims/<shard>.lock``, which the OS drops if the process
-  dies), False if another process holds it. ``shared=False`` (one generator) or
-  no fcntl: always True."""
-  try:
-    import fcntl  # noqa: PLC0415
-  except ImportError:  # not POSIX: one generator per store
-    fcntl = None
-  if not shared or fcntl is None:
-    yield True
-    return
-  path = root / "claims" / f"{shard}.lock"
-  path.parent.mkdir(parents=True, exist_ok=True)
-  with open(path, "a") as f:
-    try:
-      fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-      yield False
-      return
-    try:
-      yield True
-    finally:
-      fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
 def report(stats: list[dict]) -> str:

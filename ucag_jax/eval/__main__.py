@@ -4,12 +4,16 @@
 
   python -m ucag_jax.eval [--ckpt PATH] [--suite all|NAME[,NAME]] [--backend c|mjx] [--full]
       [--episodes N] [--mode learned|analytic|oracle] [--k 5] [--max-steps N] [--videos 1] [--out DIR]
-      [--part I/N]
+      [--part I/N [--claims DIR]]
   python -m ucag_jax.eval --merge DIR [DIR ...] [--out DIR]
 
 ``--part I/N`` evaluates the I-th of N contiguous blocks of the items (0-based), so N processes
 (on several GPUs or CPU sets) share a run; ``--merge`` joins their ``rows.json``
-into one report.
+into one report. With ``--claims DIR`` (one directory for all N, on one machine) a
+process that finishes its block goes on with the others' items that nobody has
+started, from the end backwards: each item is taken under a lock
+``DIR/<item>.lock`` and marked ``DIR/<item>.done`` once its row is written, so
+every item is evaluated once and the slowest block no longer sets the wall time.
 
 Default (quick) size: :data:`suites.QUICK_EPISODES` episode(s) per item, the
 perturbation suite on its first task only, the task family's own step limit — sized for a 2-core CPU in about 10 minutes over every suite. ``--full``:
@@ -20,6 +24,7 @@ step limit. Writes ``runs/eval/<stamp>/report.md``, ``success.png``, mp4s.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import sys
@@ -63,16 +68,21 @@ def main(argv=None) -> int:
   ap.add_argument("--image-size", type=int, default=None, help="oracle mode only (default 64)")
   ap.add_argument("--out", default=None)
   ap.add_argument("--part", default=None, help="I/N: this process evaluates the I-th of N blocks of items")
+  ap.add_argument("--claims", default=None, metavar="DIR",
+                  help="with --part: a directory shared by the N processes; each takes over unstarted items of "
+                       "the others once its block is done")
   ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                   help="join finished runs' rows.json into one report (no evaluation)")
   a = ap.parse_args(argv)
   if a.merge:
     return merge(a.merge, a.out)
   part = parse_part(a.part) if a.part else (0, 1)
+  if a.claims and not a.part:
+    raise SystemExit("--claims needs --part I/N (it shares the items of N processes)")
 
   from tqdm import tqdm  # noqa: PLC0415
-  from ucag_jax.eval import policies, report, rollout, suites  # noqa: PLC0415
-  from ucag_jax.sim import envs, tasks  # noqa: PLC0415
+  from ucag_jax.eval import policies, report, suites  # noqa: PLC0415
+  from ucag_jax.sim import envs  # noqa: PLC0415
 
   chosen = suites.resolve(a.suite)
   params = cfg = None
@@ -91,10 +101,12 @@ def main(argv=None) -> int:
       first = items[0].task
       items = tuple(i for i in items if i.task == first)
     work += [(s.name, i) for i in items]
-  work = _parts.block(work, *part)
+  n_own = len(_parts.block(work, *part))
+  work = _parts.steal_order(work, *part) if a.claims else _parts.block(work, *part)
   out = a.out or os.path.join("runs", "eval", report.stamp())
   os.makedirs(out, exist_ok=True)
-  print(f"eval: {len(work)} items x {n_ep} episode(s), backend {backend}, mode {a.mode}, "
+  print(f"eval: {n_own} items x {n_ep} episode(s){' (then unstarted items of the other parts)' if a.claims else ''}, "
+        f"backend {backend}, mode {a.mode}, "
         f"max steps {max_steps or 'task default'} ({'full' if a.full else 'quick: pass --full / FULL=1 for 50 episodes'}), "
         f"checkpoint {ckpt}, out {out}" + (f", part {part[0]}/{part[1]}" if a.part else ""), flush=True)
   meta = {"checkpoint": ckpt, "mode": a.mode, "backend": backend, "episodes per item": n_ep,
@@ -102,34 +114,60 @@ def main(argv=None) -> int:
           "max control steps": max_steps or "task default (rollout.MAX_STEPS)", "k (steps per chunk)":
           1 if a.mode == "oracle" else a.k, "image size": size}
   env_cache, pol_cache, rows = {}, {}, []
-  bar = tqdm(total=len(work) * n_ep, unit="ep", dynamic_ncols=True)
-  for suite_name, item in work:
-    ekey = (item.embodiment, item.task)
-    if ekey not in env_cache:
-      env_cache[ekey] = envs.Env(item.embodiment, tasks.get_task(item.task), backend=backend, image_size=size)
-    env = env_cache[ekey]
-    pkey = ekey if a.mode == "oracle" else "learned"  # one learned policy (one jit) for every env
-    if pkey not in pol_cache:
-      pol_cache[pkey] = (policies.OraclePolicy(env) if a.mode == "oracle"
-                         else policies.LearnedPolicy(params, cfg, a.mode, k=a.k))
-    pol = pol_cache[pkey]
-    bar.set_description(f"{suite_name}:{item.name}")
-    t0 = time.time()
-    res = rollout.evaluate(env, pol, item.seeds(n_ep), perturbation=item.perturbation, max_steps=max_steps,
-                           n_video=a.videos)
-    rows.append(report.Row(suite_name, item.embodiment, item.task, item.family, int(res.success.sum()), n_ep,
-                           int(res.final_success.sum()), time.time() - t0))
-    report.write_rows(out, rows, meta)  # an interrupted run keeps the items it finished
-    for b in range(min(a.videos, n_ep)):
-      name = f"{suite_name}_{item.name.replace('/', '_').replace('+', '_').replace('@', '')}_ep{b}.mp4"
-      report.write_video(os.path.join(out, name), res.video, b, res.fps, env.robot.arm_valid,
-                         f"{item.task} {'ok' if res.success[b] else 'fail'}")
-    bar.update(n_ep)
+  bar = tqdm(total=n_own * n_ep, unit="ep", dynamic_ncols=True)
+  for k, (suite_name, item) in enumerate(work):
+    key = _file_key(suite_name, item)
+    done_mark = os.path.join(a.claims, key + ".done") if a.claims else None
+    if done_mark and os.path.exists(done_mark):  # another part evaluated it
+      continue
+    with (_parts.claim(os.path.join(a.claims, key + ".lock")) if a.claims else contextlib.nullcontext(True)) as held:
+      if not held or (done_mark and os.path.exists(done_mark)):  # another part has it, or just finished it
+        continue
+      if k >= n_own:
+        bar.total += n_ep
+        bar.refresh()
+      _evaluate_item(a, suite_name, item, env_cache, pol_cache, params, cfg, backend, size, n_ep, max_steps, out,
+                     rows, meta, bar)
+      if done_mark:
+        open(done_mark, "w").close()
   bar.close()
   path = report.write_report(out, rows, meta)
   print(open(path).read().split("![")[0])
   print(f"report: {path}")
   return 0
+
+
+def _file_key(suite_name: str, item) -> str:
+  """A file-name stem for one suite item (its videos, its claim)."""
+  return f"{suite_name}_{item.name.replace('/', '_').replace('+', '_').replace('@', '')}"
+
+
+def _evaluate_item(a, suite_name, item, env_cache, pol_cache, params, cfg, backend, size, n_ep, max_steps, out,
+                   rows, meta, bar):
+  """One suite item: its episodes, its row (``rows.json`` rewritten), its videos."""
+  from ucag_jax.eval import policies, report, rollout  # noqa: PLC0415
+  from ucag_jax.sim import envs, tasks  # noqa: PLC0415
+  ekey = (item.embodiment, item.task)
+  if ekey not in env_cache:
+    env_cache[ekey] = envs.Env(item.embodiment, tasks.get_task(item.task), backend=backend, image_size=size)
+  env = env_cache[ekey]
+  pkey = ekey if a.mode == "oracle" else "learned"  # one learned policy (one jit) for every env
+  if pkey not in pol_cache:
+    pol_cache[pkey] = (policies.OraclePolicy(env) if a.mode == "oracle"
+                       else policies.LearnedPolicy(params, cfg, a.mode, k=a.k))
+  pol = pol_cache[pkey]
+  bar.set_description(f"{suite_name}:{item.name}")
+  t0 = time.time()
+  res = rollout.evaluate(env, pol, item.seeds(n_ep), perturbation=item.perturbation, max_steps=max_steps,
+                         n_video=a.videos)
+  rows.append(report.Row(suite_name, item.embodiment, item.task, item.family, int(res.success.sum()), n_ep,
+                         int(res.final_success.sum()), time.time() - t0))
+  report.write_rows(out, rows, meta)  # an interrupted run keeps the items it finished
+  for b in range(min(a.videos, n_ep)):
+    name = f"{_file_key(suite_name, item)}_ep{b}.mp4"
+    report.write_video(os.path.join(out, name), res.video, b, res.fps, env.robot.arm_valid,
+                       f"{item.task} {'ok' if res.success[b] else 'fail'}")
+  bar.update(n_ep)
 
 
 def parse_part(text: str) -> tuple[int, int]:
