@@ -33,17 +33,17 @@ def test_gr1_plan_solves_a_fixed_seed(name):
 
 
 def test_handover_receiver_is_replanned_on_where_the_object_lies():
-  """The receiver's phases (from ``replan_phase`` on) follow the object's pose at the re-plan; the
-  giver's phases and everything before stay as first planned."""
+  """The receiver's phases (from its re-plan phase, the last of ``replan_phases``, on) follow the
+  object's pose at the re-plan; the giver's phases and everything before stay as first planned."""
   env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
   expert = experts.Expert(env)
-  k = expert.replan_phase
-  assert k == experts.get_replan_phase("handover_object", "gr1") and k is not None
+  k = expert.replan_phases[-1]
+  assert k == experts.get_replan_phases("handover_object", "gr1")[-1]
   seeds = np.array([_SEEDS["handover_object"]])
   state = env.reset_batch(experts.seed_keys(seeds))
   obs = env.observe(state)
   first = expert.scripts(state, obs)
-  assert expert.replan_step(first) == int(np.asarray(first.phase_end)[0, k - 1])
+  assert expert.replan_steps(first)[-1] == int(np.asarray(first.phase_end)[0, k - 1])
   p1, R = expert.controller.anchors(state, obs)[1], np.asarray(obs.R_world)
   giver = int(np.asarray(state.task.choice)[0, 1])
   recv = 1 - giver
@@ -53,7 +53,7 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   def replanned_with_object_at(xy):
     q = np.array(state.qpos)
     q[0, adr:adr + 2] = xy
-    return expert.replan(first, dataclasses.replace(state, qpos=q), p1, R)
+    return expert.replan(first, dataclasses.replace(state, qpos=q), p1, R, phase=k)
 
   a = replanned_with_object_at((0.10, 0.01))
   b = replanned_with_object_at((0.12, -0.02))
@@ -63,7 +63,7 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   np.testing.assert_allclose(tb[k:, recv, :2] - ta[k:, recv, :2], np.broadcast_to([0.02, -0.03], (len(ta) - k, 2)),
                              atol=1e-6)
   # The object still on the giver's side (the start state): the plan is unchanged.
-  same = expert.replan(first, state, p1, R)
+  same = expert.replan(first, state, p1, R, phase=k)
   np.testing.assert_allclose(np.asarray(same.target_world)[0], t0, atol=1e-6)
 
 
@@ -80,7 +80,7 @@ def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   choice = np.asarray(res.params.choice)[0]
   assert choice[0] == 0  # the loaf
   state = env.reset_batch(experts.seed_keys(seeds))
-  t = expert.replan_step(expert.scripts(state, env.observe(state)))
+  t = expert.replan_steps(expert.scripts(state, env.observe(state)))[-1]  # the receiver's re-plan
   st = env.scene.static
   pose = np.asarray(st.object_poses(res.frames["qpos"][0, t]))[st.object_index("bread")]
   R = np.asarray(geometry.quat_to_matrix(jnp.asarray(pose[3:7])))

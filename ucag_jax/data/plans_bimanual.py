@@ -444,7 +444,8 @@ _HU_BACK_OFF_M = 0.06  # the giver's opened hand is first drawn back this far al
 # receiver; the turned loaf lies ~2.5 cm across the midline from the giver's p1) and world x.
 _HU_HANDOVER_CREEP_M = np.array([[-0.015, -0.012], [-0.008, -0.012]], np.float32)
 _HU_HANDOVER_NEAR_M = 0.06  # an object this close (xy) to the spot has been set down there
-_HU_HANDOVER_REPLAN_PHASE = 13  # the receiver's first phase: re-planned on where the object came to rest
+_HU_HANDOVER_REPLAN_PHASE = 19  # the receiver's first phase: re-planned on where the object came to rest
+_HU_REDRAG_PHASE = 12  # the giver's second drag (a loaf left diagonal): re-planned on where the loaf lies
 # The loaf turns ~50 deg about z in the giver's hand (the thumb on its top, the fingers curling
 # round its front end; taken 1.5 cm higher than for lift_object it turns 45-55 deg instead of
 # ~60). Set down and released 2 cm above its resting height it drops upright and free of the hand
@@ -461,6 +462,12 @@ _HU_PUSH_DZ_M = np.array([-0.02, 0.0], np.float32)  # and down
 _HU_PUSH_TILT_RAD = np.array([0.0, 0.0], np.float32)  # its palm tilt while pushing and withdrawing
 _HU_RELIEF_M = np.array([0.02, 0.0], np.float32)  # eased back from the push target (along -palm normal)
 _HU_PUSH_STEPS = 30
+_HU_REDRAG_YAW_RAD = np.radians(np.array([28.0, 62.0], np.float32))
+_HU_LOAF_HALF_L_M = 0.055
+_HU_REL_C_M = np.array([-0.006, 0.026], np.float32)  # release centre from the spot: along x, along n_g
+_HU_REL_YAW = np.radians(50.0)
+_HU_REDRAG_CLIP_M = 0.03
+_HU_REDRAG_START_M = 0.02
 _HU_RELIEF_STEPS = 10
 # A loaf the push turned on past ~60 deg lies across the midline (yaw 70-85 deg at the re-plan,
 # ~1 in 9 loaves) and the receiver takes it by its end, across the loaf's 4 cm width: aimed at its
@@ -551,8 +558,25 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   at_r = at_r - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
   a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
-  role = lambda v_g, v_r: (jnp.where(giver == 0, v_g, v_r), jnp.where(giver == 1, v_g, v_r))
   home_g, home_r = p1_world[giver], p1_world[recv]
+  # Second drag: a loaf lying 30-60 deg the way it turns in the giver's hand once the first drag is
+  # done. The hand repeats the push and drag shifted by where the loaf's back end lies now against
+  # where it lies after a release that the first drag turns back (centre _HU_REL_C_M, yaw _HU_REL_YAW).
+  sgn_g = jnp.where(giver == 1, 1.0, -1.0)
+  yaw_m = jnp.mod(yaw0 + np.pi / 2, np.pi) - np.pi / 2
+  diag = down & (obj == 0) & (sgn_g * yaw_m > _HU_REDRAG_YAW_RAD[0]) & (sgn_g * yaw_m < _HU_REDRAG_YAW_RAD[1])
+  half_l = _HU_LOAF_HALF_L_M
+  b_now = pos[:2] - half_l * jnp.stack([jnp.cos(yaw_m), jnp.sin(yaw_m)])
+  c_ref = spot[:2] + _HU_REL_C_M[1] * n_g[:2] + jnp.array([_HU_REL_C_M[0], 0.0])
+  b_ref = c_ref - half_l * jnp.stack([jnp.cos(_HU_REL_YAW), sgn_g * jnp.sin(_HU_REL_YAW)])
+  shift = jnp.clip(b_now - b_ref, -_HU_REDRAG_CLIP_M, _HU_REDRAG_CLIP_M)
+  shift = jnp.concatenate([shift, jnp.zeros(1)])
+  up2 = jnp.where(diag, put + shift - _HU_REDRAG_START_M * n_g, home_g)
+  push2 = jnp.where(diag, push + shift, up2)
+  relief2 = jnp.where(diag, relief + shift, up2)
+  back2 = jnp.where(diag, back_off, jnp.zeros(3))
+  lift2 = jnp.where(diag, relief2 + back2 + 0.08 * _E_Z, home_g)
+  role = lambda v_g, v_r: (jnp.where(giver == 0, v_g, v_r), jnp.where(giver == 1, v_g, v_r))
   T, Tp = _HU_TILT_RAD, jnp.asarray(_HU_PUSH_TILT_RAD)[obj]
   Tc = jnp.asarray(_HU_GIVE_CARRY_TILT_RAD)[obj]
   seq = [  # (steps, giver target, giver γ, receiver target, receiver γ, max step, giver palm tilt)
@@ -568,6 +592,13 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
       (_HU_RELIEF_STEPS, relief, 1.0, home_r, 1.0, 0.004, Tp),  # eased off
       (15, relief + back_off, 1.0, home_r, 1.0, 0.01, Tp),  # drawn back out along the fingers
       (15, relief + back_off + 0.08 * _E_Z, 1.0, home_r, 1.0, 0.02, Tp),
+      # a loaf left diagonal: the push, ease-off and drag again, shifted with its back end (re-planned)
+      (20, up2 + 0.08 * _E_Z, 1.0, home_r, 1.0, 0.02, Tp),
+      (15, up2, 1.0, home_r, 1.0, 0.01, Tp),
+      (_HU_PUSH_STEPS, push2, 1.0, home_r, 1.0, 0.004, Tp),
+      (_HU_RELIEF_STEPS, relief2, 1.0, home_r, 1.0, 0.004, Tp),
+      (15, relief2 + back2, 1.0, home_r, 1.0, 0.01, Tp),
+      (15, lift2, 1.0, home_r, 1.0, 0.02, Tp),
       (20, home_g, 1.0, home_r, 1.0, 0.02, Tp),
       (25, home_g, 1.0, at_r + _HU_ABOVE_M * _E_Z, 1.0, 0.02, Tp),  # the receiver (re-planned)
       (20, home_g, 1.0, at_r, 1.0, 0.02, Tp),
@@ -613,7 +644,7 @@ _HUMANOID_TASKS = ("tray_to_plate", "lift_object", "object_in_box", "handover_ob
 FAMILIES: dict[str, tuple[str, ...]] = {
     name: ("humanoid",) if name in _HUMANOID_TASKS else ("bimanual",) for name in PLANS}
 
-REPLAN_PHASE: dict[str, int] = {"handover_object": _HU_HANDOVER_REPLAN_PHASE}
+REPLAN_PHASE: dict[str, int | tuple] = {"handover_object": (_HU_REDRAG_PHASE, _HU_HANDOVER_REPLAN_PHASE)}
 
 for _name, _fn in PLANS.items():
   experts.register(_name, FAMILIES[_name], replan_phase=REPLAN_PHASE.get(_name))(_fn)
