@@ -44,6 +44,7 @@ fi
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
 EPISODES=${EPISODES:-20}
 PER_SHARD=${PER_SHARD:-5}
+ACTION_NOISE=${ACTION_NOISE:-0}  # rad: noise on the experts' executed arm targets (recovery labels; 0: none)
 LANES=${LANES:-6}
 GEN_LIMIT_S=${GEN_LIMIT_S:-300}
 BENCH_LIMIT_S=${BENCH_LIMIT_S:-420}  # the base train step compiled in 232 s on the H200 run
@@ -71,7 +72,7 @@ mkdir -p "$R/logs"
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$R/jax_cache}
 rm -f "$R/exit_code"
 trap 'echo $? > "$R/exit_code"' EXIT  # a watcher knows the recipe has ended, and how
-set | grep -E '^(R|DATA|EPISODES|PER_SHARD|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|BENCH_EVAL_STEPS|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|POLICY|S1|S2|S3|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
+set | grep -E '^(R|DATA|EPISODES|PER_SHARD|ACTION_NOISE|LANES|GEN_LIMIT_S|BENCH_LIMIT_S|BENCH_EVAL_BATCHES|BENCH_EVAL_STEPS|CONFIG|BATCH|BATCH2|WORKERS|T1|T2|T3|TRAIN_ARGS|POLICY|S1|S2|S3|EVAL_PARTS|EVAL_LIMIT_S|EVAL_ARGS|PHASES|NCPU)=' > "$R/settings.txt"
 
 say() { echo "[recipe $(date +%H:%M:%S)] $*"; }
 TASKSET=$(command -v taskset || true)  # pin processes to cores where taskset exists
@@ -102,6 +103,7 @@ if has data; then
   for ((i = 0; i < LANES; i++)); do
     timeout "$GEN_LIMIT_S" ${TASKSET:+$TASKSET -c "$(( (2 * i) % NCPU )),$(( (2 * i + 1) % NCPU ))"} $PY -m ucag_jax.data.generate --out "$DATA" \
       --episodes "$EPISODES" --per-shard "$PER_SHARD" --backend c --no-progress --part "$i/$LANES" \
+      --action-noise "$ACTION_NOISE" \
       > "$R/logs/gen_$i.log" 2>&1 &
   done
   gen_pids=$(jobs -p); for p in "${bench_pids[@]}"; do gen_pids=$(echo "$gen_pids" | grep -v "^$p$"); done

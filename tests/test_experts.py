@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ucag_jax import geometry
+from ucag_jax import layout
 from ucag_jax.data import experts
 from ucag_jax.data import schema
 from ucag_jax.sim import envs
@@ -189,6 +190,25 @@ def test_rollouts_are_deterministic_by_seed(panda_pick):
   np.testing.assert_allclose(again.frames["qpos"], res.frames["qpos"], atol=1e-9)
   other = experts.run(env, experts.seed_keys([7, 8, 9, 10]), record=False, expert=expert)
   assert not np.allclose(np.asarray(other.params.object_qpos), np.asarray(res.params.object_qpos))
+
+
+def test_noise_injection_perturbs_the_executed_arm_targets_and_labels_the_experts_commands(panda_pick):
+  env, expert, clean = panda_pick
+  sigma = 0.01
+  res = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert, action_noise_rad=sigma)
+  assert res.action_noise_rad == sigma and res.success.sum() >= len(SEEDS) - 1  # the expert recovers
+  assert not np.allclose(res.frames["qpos"][:, 20], clean.frames["qpos"][:, 20])  # off the clean path
+  episodes, _ = experts.to_episodes(env, res, expert=expert)
+  arm = np.asarray(env.robot.command_mask) & layout.command_block_mask(("left_arm",))
+  for ep, b in zip(episodes, np.flatnonzero(res.success)):
+    executed = res.frames["ctrl_80"][b, 1:ep.length]  # the targets in force after each step
+    diff = executed[:, arm] - ep.command[:-1, arm]  # executed - labelled = the noise (no clipping here)
+    assert 0.7 * sigma < diff.std() < 1.3 * sigma and abs(diff.mean()) < 0.2 * sigma
+    np.testing.assert_allclose(executed[:, ~arm], ep.command[:-1, ~arm], atol=1e-6)  # gripper: no noise
+  again = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert, action_noise_rad=sigma)
+  np.testing.assert_array_equal(again.frames["label_80"], res.frames["label_80"])  # by seed
+  with pytest.raises(ValueError, match="action_noise_rad"):
+    experts.run(env, experts.seed_keys(SEEDS), expert=expert, action_noise_rad=-0.1)
 
 
 def test_human_hand_episodes_have_no_commands_and_camera_frame_keypoints(hand_pick):

@@ -39,6 +39,13 @@ Frames. Episode frame ``t`` holds the observation after ``t`` control steps
 and ``command[t]``, the joint targets in force during the next step (the last
 frame repeats the targets in force). T = steps taken + 1.
 
+Noise injection (DART-style recovery labels). With ``run(..., action_noise_rad=σ)``
+each step's arm targets get i.i.d. N(0, σ²) noise (per episode, seeded by its
+key) before they are executed, so the episode visits states off the clean
+path; ``command[t]`` on those slots is then the expert's own command for the
+state it was in, not the noisy target executed. Hand and other slots are not
+perturbed. The human hand has no commands and takes no noise.
+
 Human hand (domain ``"human"``): no commands (``command`` zeros, every mask
 False), no proprioception, no base (``base_valid`` False) and no Jacobian
 (``J`` zeros, ``J_valid`` False); ``keypoints_cam (T, 21, 3)`` are the 21
@@ -400,8 +407,11 @@ class ExpertRun:
     frames: None (``record=False``) or per-field arrays ``(B, T_max, ...)``:
       the :class:`~ucag_jax.sim.envs.Obs` fields, ``qpos (B, T_max, nq)``,
       ``ctrl_80 (B, T_max, 80)`` targets in force at each frame, ``mocap_pos``,
-      ``mocap_quat``; frames from ``n_frames`` on were stepped after that
-      episode had ended (the batch runs in lockstep) and are not part of it.
+      ``mocap_quat``, and with action noise ``label_80 (B, T_max - 1, 80)``
+      the expert's command at each step; frames from ``n_frames`` on were
+      stepped after that episode had ended (the batch runs in lockstep) and
+      are not part of it.
+    action_noise_rad: the σ the run's arm targets were perturbed with (0: none).
   """
 
   embodiment: str
@@ -412,6 +422,7 @@ class ExpertRun:
   seeds: np.ndarray
   params: object
   frames: dict | None = None
+  action_noise_rad: float = 0.0
 
   @property
   def n_steps(self) -> np.ndarray:
@@ -429,7 +440,7 @@ def seed_keys(seeds: Sequence[int]) -> np.ndarray:
 
 
 def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, expert: Expert | None = None,
-        settle_steps: int | None = None) -> ExpertRun:
+        settle_steps: int | None = None, action_noise_rad: float = 0.0) -> ExpertRun:
   """Roll a batch of expert episodes to their ends (see the module docstring).
 
   Args:
@@ -441,7 +452,11 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
     seeds: ``(B,)`` the integer seeds behind ``keys``, stored in the episodes.
     expert: reuse an :class:`Expert` of this env (saves its compilation).
     settle_steps: default the expert's.
+    action_noise_rad: σ of the noise added to the executed arm targets
+      (module docstring, "Noise injection"); 0 (default): none.
   """
+  if not (np.isfinite(action_noise_rad) and action_noise_rad >= 0):
+    raise ValueError(f"action_noise_rad must be a finite number >= 0, got {action_noise_rad}")
   expert = expert or Expert(env)
   settle = expert.settle_steps if settle_steps is None else int(settle_steps)
   keys = np.asarray(keys)
@@ -475,11 +490,24 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
     rec.setdefault("mocap_pos", []).append(mpos)
     rec.setdefault("mocap_quat", []).append(mquat)
 
+  noisy = action_noise_rad > 0 and not expert.controller.is_hand
+  if noisy:
+    arm = np.asarray(env.robot.command_mask) & layout.command_block_mask(("left_arm", "right_arm"))
+    rngs = [np.random.default_rng(np.asarray(k, np.uint32).tolist()) for k in keys]  # per episode: by its key
+
   snapshot(state, obs)
   for t in range(n_max):
     if t in replan_at:
       scripts = expert.replan(scripts, state, p1_start, R_start, replan_at[t])
-    state = expert.step(scripts, state, obs, t)
+    if noisy:
+      cmd, mask = expert.controller.command(scripts, state, obs, t)
+      noise = np.stack([r.normal(0.0, action_noise_rad, layout.COMMAND_DIM) for r in rngs]) * (arm & mask)
+      state = env.step_batch(state, cmd + noise, mask)
+      if record:  # the expert's command where noise went in, the targets in force elsewhere
+        rec.setdefault("label_80", []).append(
+            np.where(arm & mask, cmd, np.asarray(scripted.targets_80(env, jnp.asarray(state.ctrl)))))
+    else:
+      state = expert.step(scripts, state, obs, t)
     obs = env.observe(state)
     snapshot(state, obs)
     ok = np.asarray(state.success, bool)
@@ -498,7 +526,8 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
     frames = {k: np.stack(v, axis=1) for k, v in rec.items()}
   params = jax.tree_util.tree_map(np.asarray, state.task)
   return ExpertRun(embodiment=expert.embodiment, task=expert.task.name, success=success, n_frames=n_frames,
-                   success_step=success_step, seeds=seeds, params=params, frames=frames)
+                   success_step=success_step, seeds=seeds, params=params, frames=frames,
+                   action_noise_rad=float(action_noise_rad) if noisy else 0.0)
 
 
 def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True, paraphrase: int = 0,
@@ -541,8 +570,12 @@ def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True,
     channel = np.broadcast_to(arm_valid[None, :, None], (T, 2, 3)).copy()
     if not depth:
       channel[..., 0] = False
-    ctrl80 = get("ctrl_80").astype(np.float32)
-    command = np.concatenate([ctrl80[1:], ctrl80[-1:]], axis=0)
+    if "label_80" in fr:  # noise-injected: the expert's commands, not the noisy targets executed
+      lab = fr["label_80"][b, :T - 1].astype(np.float32)
+      command = np.concatenate([lab, lab[-1:]], axis=0)
+    else:
+      ctrl80 = get("ctrl_80").astype(np.float32)
+      command = np.concatenate([ctrl80[1:], ctrl80[-1:]], axis=0)
     extra = {}
     if is_hand:
       command = np.zeros_like(command)

@@ -125,7 +125,8 @@ def _write_json_atomic(path: pathlib.Path, obj) -> None:
   os.replace(tmp, path)
 
 
-def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict) -> dict:
+def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict,
+            action_noise_rad: float = 0.0) -> dict:
   """Make one shard; returns its statistics (attempted, succeeded, frames, fps, steps)."""
   from ucag_jax.data import experts, store
   from ucag_jax.sim import envs, tasks as tasks_lib
@@ -138,7 +139,7 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
   while len(kept) < job.episodes and attempted < MAX_ATTEMPT_FACTOR * job.episodes:
     n = job.episodes - len(kept)
     seeds = [job.seed(attempted + i) for i in range(n)]
-    run = experts.run(env, experts.seed_keys(seeds), seeds=seeds, expert=expert)
+    run = experts.run(env, experts.seed_keys(seeds), seeds=seeds, expert=expert, action_noise_rad=action_noise_rad)
     eps, n_failed = experts.to_episodes(env, run, depth=(job.variant != "nodepth"), expert=expert)
     attempted += n
     failed += n_failed
@@ -149,19 +150,23 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
     store.write_shard(root, job.shard, kept)
   stats = dict(embodiment=job.embodiment, task=job.task, variant=job.variant, attempted=attempted,
                succeeded=attempted - failed, stored=len(kept), frames=int(sum(e.length for e in kept)),
-               fps=float(kept[0].meta.fps) if kept else 20.0, backend=env.backend)
+               fps=float(kept[0].meta.fps) if kept else 20.0, backend=env.backend,
+               action_noise_rad=float(action_noise_rad) if not expert.controller.is_hand else 0.0)
   _write_json_atomic(_stats_path(root, job.shard), stats)
   return stats
 
 
 def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS, episodes: int = DEFAULT_EPISODES,
              per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0, backend: str | None = None, image_size: int = 64,
-             progress: bool = True, tasks=None, part: tuple[int, int] | None = None) -> list[dict]:
+             progress: bool = True, tasks=None, part: tuple[int, int] | None = None,
+             action_noise_rad: float = 0.0) -> list[dict]:
   """Make (or complete) the mixture under ``root``; returns the per-shard statistics.
 
   ``part=(i, n)``: the i-th of n parallel generators (module docstring): its own
   contiguous block of the shards, then unclaimed shards of the others. The
   statistics returned are those of its own block and of the shards it made.
+  ``action_noise_rad``: noise-injected demonstrations (:func:`experts.run`);
+  give such a store its own ``root`` (shards on disk are resumed as they are).
   """
   from tqdm import tqdm
   root = pathlib.Path(root)
@@ -189,7 +194,7 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
         if job.shard in own_shards:
           all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))
         continue
-      all_stats.append(run_job(job, root, backend, image_size, envs_cache))
+      all_stats.append(run_job(job, root, backend, image_size, envs_cache, action_noise_rad))
   return all_stats
 
 
@@ -261,6 +266,9 @@ def main(argv=None) -> int:
   ap.add_argument("--part", default=None, help="I/N: the I-th of N generators filling one store (0-based): its block of shards, "
                   "then shards the others have not started")
   ap.add_argument("--report", action="store_true", help="print the tables of what is on disk; generate nothing")
+  ap.add_argument("--action-noise", type=float, default=0.0, metavar="RAD",
+                  help="sigma of noise on the executed arm targets, labels stay the expert's (recovery "
+                       "demonstrations; use a fresh --out)")
   args = ap.parse_args(argv)
   embs = tuple(e for e in args.embodiments.split(",") if e)
   from ucag_jax import embodiments as emb_lib
@@ -281,7 +289,7 @@ def main(argv=None) -> int:
       ap.error(str(e))
   t0 = time.perf_counter()
   stats = generate(args.out, embs, args.episodes, args.per_shard, args.scale, args.backend, args.image_size,
-                   progress=not args.no_progress, tasks=tasks, part=part)
+                   progress=not args.no_progress, tasks=tasks, part=part, action_noise_rad=args.action_noise)
   print(report(stats))
   print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; backend {stats[0]['backend'] if stats else '-'})")
   return 0

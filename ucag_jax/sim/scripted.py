@@ -624,5 +624,11 @@ class Controller:
       state = state.replace(ctrl=ctrl)
       zeros = np.zeros((B, layout.COMMAND_DIM))
       return env.step_batch(state, zeros, zeros.astype(bool))
-    cmd, mask = self._robot(scripts, t, obs, targets_80(env, state.ctrl))
-    return env.step_batch(state, np.asarray(cmd, np.float64), np.asarray(mask))
+    return env.step_batch(state, *self.command(scripts, state, obs, t))
+
+  def command(self, scripts: Script, state, obs, t: int) -> tuple[np.ndarray, np.ndarray]:
+    """The robots' command at control step ``t``: targets ``(B, 80)`` float64 and their mask ``(B, 80)``."""
+    if self.is_hand:
+      raise ValueError("the human hand has no command slots")
+    cmd, mask = self._robot(scripts, jnp.asarray(t, jnp.int32), obs, targets_80(self.env, state.ctrl))
+    return np.asarray(cmd, np.float64), np.asarray(mask)
