@@ -487,6 +487,11 @@ _HU_RECV_DZ_M = 0.025
 # The receiver's last phase (lifted, held): long enough for a hand near its reach, which lifts
 # slowly (the episode ends 5 steps after success in it).
 _HU_RECV_HOLD_STEPS = 40
+# ... and _HU_RECV_IN_M further towards the midline (along its palm normal): aimed at the loaf's
+# centre, its closing hand pushed a loaf lying along x 3.5-4 cm across the midline and turned it
+# 30-60 deg (7 of the 25 failures left after the second drag). By -1 / 0 / 1 / 2 / 3 cm on 12
+# such loaves: 3 / 4 / 7 / 11 / 8 held; seeds 0-199 by 2 cm: 182/200 from 175.
+_HU_RECV_IN_M = 0.02
 # The giver's palm tilt while it carries the object over, sets it down and lets go (its phases
 # _HU_GIVE_CARRY_PHASES), per object (bread, carton). The carton is carried with the palm upright:
 # held against a palm tilted 0.3 rad its top leans 10-20 deg towards the receiver once set down,
@@ -555,6 +560,7 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   along_n = jnp.sum(u * n_r)
   across = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & down & (obj == 0)
   at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_DZ_M, 0.0) * _E_Z
+  at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_IN_M, 0.0) * n_r  # towards the midline
   at_r = at_r - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
   a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
