@@ -490,8 +490,8 @@ _HU_RECV_HOLD_STEPS = 40
 # ... and _HU_RECV_IN_M further towards the midline (along its palm normal): aimed at the loaf's
 # centre, its closing hand pushed a loaf lying along x 3.5-4 cm across the midline and turned it
 # 30-60 deg (7 of the 25 failures left after the second drag). By -1 / 0 / 1 / 2 / 3 cm on 12
-# such loaves: 3 / 4 / 7 / 11 / 8 held; seeds 0-199 by 2 cm: 182/200 from 175.
-_HU_RECV_IN_M = 0.02
+# such loaves: 3 / 4 / 7 / 11 / 8 held; seeds 0-199 by 1.5 / 2 / 2.5 cm: 183 / 182 / 176 of 200 (175 before).
+_HU_RECV_IN_M = 0.015
 # The giver's palm tilt while it carries the object over, sets it down and lets go (its phases
 # _HU_GIVE_CARRY_PHASES), per object (bread, carton). The carton is carried with the palm upright:
 # held against a palm tilted 0.3 rad its top leans 10-20 deg towards the receiver once set down,
