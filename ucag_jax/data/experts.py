@@ -503,13 +503,12 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
       cmd, mask = expert.controller.command(scripts, state, obs, t)
       noise = np.stack([r.normal(0.0, action_noise_rad, layout.COMMAND_DIM) for r in rngs]) * (arm & mask)
       state = env.step_batch(state, cmd + noise, mask)
-      if record:  # the expert's command where noise went in, the targets in force elsewhere
-        rec.setdefault("label_80", []).append(
-            np.where(arm & mask, cmd, np.asarray(scripted.targets_80(env, jnp.asarray(state.ctrl)))))
     else:
       state = expert.step(scripts, state, obs, t)
     obs = env.observe(state)
     snapshot(state, obs)
+    if noisy and record:  # the expert's command where noise went in, the targets in force (just recorded) elsewhere
+      rec.setdefault("label_80", []).append(np.where(arm & mask, cmd, rec["ctrl_80"][-1]))
     ok = np.asarray(state.success, bool)
     success_step = np.where((success_step < 0) & ok & ~done, t + 1, success_step)
     streak = np.where(ok, streak + 1, 0)
