@@ -62,6 +62,27 @@ def test_replan_phase_is_validated():
   assert experts.get_replan_phase("pick_cube", "panda") is None
 
 
+def test_end_phase_is_validated_and_sets_the_step_a_success_may_end_the_episode(monkeypatch):
+  """``end_phase`` k: a settled success ends the episode from phase k's first step on (default: the
+  last phase's). Its effect on a run: tests/test_plans_humanoid.py (the handover's second attempt)."""
+  with pytest.raises(ValueError, match="end_phase must be >= 0"):
+    experts.register("pick_cube", "humanoid", end_phase=-1)
+  env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
+  assert experts.get_end_phase("pick_cube", "panda") is None
+  expert = experts.Expert(env)
+  state = env.reset_batch(experts.seed_keys(SEEDS[:2]))
+  scripts = expert.scripts(state, env.observe(state))
+  ends = np.asarray(scripts.phase_end)
+  np.testing.assert_array_equal(expert.end_start(scripts), ends[:, -2])
+  for k, want in ((2, ends[:, 1]), (0, np.zeros(2))):
+    monkeypatch.setitem(experts._END, ("pick_cube", "single_arm"), k)
+    assert experts.Expert(env).end_phase == k
+    np.testing.assert_array_equal(experts.Expert(env).end_start(scripts), want)
+  monkeypatch.setitem(experts._END, ("pick_cube", "single_arm"), ends.shape[1])
+  with pytest.raises(ValueError, match="has only"):
+    experts.Expert(env).end_start(scripts)
+
+
 def test_registering_a_task_twice_raises():
   with pytest.raises(ValueError, match="already registered"):
     experts.register("pick_cube", "single_arm")(lambda *a: None)

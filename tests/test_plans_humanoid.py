@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ucag_jax.data import experts
+from ucag_jax.data import plans_bimanual
 from ucag_jax.sim import envs
 from ucag_jax.sim import tasks
 
@@ -33,17 +34,18 @@ def test_gr1_plan_solves_a_fixed_seed(name):
 
 
 def test_handover_receiver_is_replanned_on_where_the_object_lies():
-  """The receiver's phases (from its re-plan phase, the last of ``replan_phases``, on) follow the
+  """The receiver's phases (from its re-plan phase on, the second attempt's included) follow the
   object's pose at the re-plan; the giver's phases and everything before stay as first planned."""
   env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
   expert = experts.Expert(env)
-  k = expert.replan_phases[-1]
-  assert k == experts.get_replan_phases("handover_object", "gr1")[-1]
+  k = plans_bimanual._HU_HANDOVER_REPLAN_PHASE
+  assert expert.replan_phases == experts.get_replan_phases("handover_object", "gr1")
+  assert expert.replan_phases == (plans_bimanual._HU_REDRAG_PHASE, k, plans_bimanual._HU_RETRY_PHASE)
   seeds = np.array([_SEEDS["handover_object"]])
   state = env.reset_batch(experts.seed_keys(seeds))
   obs = env.observe(state)
   first = expert.scripts(state, obs)
-  assert expert.replan_steps(first)[-1] == int(np.asarray(first.phase_end)[0, k - 1])
+  assert expert.replan_steps(first)[1] == int(np.asarray(first.phase_end)[0, k - 1])
   p1, R = expert.controller.anchors(state, obs)[1], np.asarray(obs.R_world)
   giver = int(np.asarray(state.task.choice)[0, 1])
   recv = 1 - giver
@@ -67,6 +69,25 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   np.testing.assert_allclose(np.asarray(same.target_world)[0], t0, atol=1e-6)
 
 
+def test_handover_receiver_takes_the_object_again_when_its_first_grasp_fails():
+  """Seed 90: the receiver's first grasp of the loaf does not hold it; the episode does not end
+  there but runs the second attempt (re-planned on where the loaf lies), which holds it. An
+  episode whose first attempt succeeds ends in the first attempt's hold phase (``end_phase``)."""
+  env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
+  expert = experts.Expert(env)
+  seeds = np.array([90, _SEEDS["handover_object"]])
+  res = experts.run(env, experts.seed_keys(seeds), record=False, seeds=seeds, expert=expert)
+  state = env.reset_batch(experts.seed_keys(seeds))
+  scripts = expert.scripts(state, env.observe(state))
+  ends = np.asarray(scripts.phase_end)[0]
+  retry = plans_bimanual._HU_RETRY_PHASE
+  assert expert.end_phase == experts.get_end_phase("handover_object", "gr1") < retry
+  np.testing.assert_array_equal(expert.end_start(scripts), ends[expert.end_phase - 1])
+  assert res.success.all(), res.success_step
+  assert res.n_steps[0] > ends[retry + 2]  # held only once the second attempt closed the hand
+  assert ends[expert.end_phase - 1] <= res.n_steps[1] < ends[retry - 1]  # the first attempt held, and ended it
+
+
 def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   """The loaf turns ~50 deg in the giver's hand; released above the table, pressed and dragged by
   the withdrawing open hand it lies along x again (within 20 deg), upright and on the receiver's
@@ -80,7 +101,7 @@ def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   choice = np.asarray(res.params.choice)[0]
   assert choice[0] == 0  # the loaf
   state = env.reset_batch(experts.seed_keys(seeds))
-  t = expert.replan_steps(expert.scripts(state, env.observe(state)))[-1]  # the receiver's re-plan
+  t = expert.replan_steps(expert.scripts(state, env.observe(state)))[1]  # the receiver's re-plan
   st = env.scene.static
   pose = np.asarray(st.object_poses(res.frames["qpos"][0, t]))[st.object_index("bread")]
   R = np.asarray(geometry.quat_to_matrix(jnp.asarray(pose[3:7])))

@@ -29,7 +29,9 @@ episode's maximum length in control steps. :func:`script_from_phases` builds a
 Episode end. An episode ends once the task's success check (``EnvState.success``)
 has held for ``settle_steps`` consecutive control steps while the plan's last
 phase is in force (so a place ends after the release, not when the cube first
-touches the plate), or at ``phase_end[-1]``. It is a success if the check holds
+touches the plate), or at ``phase_end[-1]``. A plan registered with an
+``end_phase`` may end from that phase on: its later phases are a second
+attempt that only episodes the first one did not finish run. It is a success if the check holds
 at its end. A plan registered with a ``replan_phase`` (one phase index or
 several) is planned again when each of those phases begins (:meth:`Expert.replan`). :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
 successful environments into schema-valid episodes (failures are counted, not
@@ -82,6 +84,8 @@ PlanFn = Callable[..., scripted.Script]
 _PLANS: dict[tuple[str, str], PlanFn] = {}
 #: (task, family) -> the phases (ascending) from which the plan is re-planned on the state of that moment.
 _REPLAN: dict[tuple[str, str], tuple[int, ...]] = {}
+#: (task, family) -> the first phase in which a settled success ends the episode (absent: the last).
+_END: dict[tuple[str, str], int] = {}
 #: Modules whose import registers the built-in plans (loaded on first lookup).
 _BUILTIN_PLAN_MODULES = ("ucag_jax.data.plans_single_arm", "ucag_jax.data.plans_bimanual")
 
@@ -100,7 +104,8 @@ def _families(families: str | Sequence[str]) -> tuple[str, ...]:
 
 
 def register(task_name: str, families: str | Sequence[str], *,
-             replan_phase: int | Sequence[int] | None = None) -> Callable[[PlanFn], PlanFn]:
+             replan_phase: int | Sequence[int] | None = None,
+             end_phase: int | None = None) -> Callable[[PlanFn], PlanFn]:
   """Decorator: ``plan_fn`` is the expert plan of ``task_name`` on these embodiment families.
 
   Args:
@@ -115,11 +120,17 @@ def register(task_name: str, families: str | Sequence[str], *,
       depends on where the first one left an object. A sequence of phase
       indices re-plans at each of them in turn (each re-plan keeps every
       phase before it, those of earlier re-plans included). None: planned once.
+    end_phase: static; the first phase in which a success that has held for
+      ``settle_steps`` ends the episode (module docstring, "Episode end").
+      For a plan whose later phases are a second attempt, run only by
+      episodes the first one did not finish. None: the last phase.
   """
   from ucag_jax.sim import tasks
   tasks.get_task(task_name)  # raises for unknown tasks, listing the known ones
   fams = _families(families)
   phases = _replan_phases(replan_phase)
+  if end_phase is not None and int(end_phase) < 0:
+    raise ValueError(f"end_phase must be >= 0, got {end_phase}")
 
   def deco(fn: PlanFn) -> PlanFn:
     for f in fams:
@@ -131,6 +142,10 @@ def register(task_name: str, families: str | Sequence[str], *,
         _REPLAN.pop((task_name, f), None)
       else:
         _REPLAN[(task_name, f)] = phases
+      if end_phase is None:
+        _END.pop((task_name, f), None)
+      else:
+        _END[(task_name, f)] = int(end_phase)
     return fn
 
   return deco
@@ -182,6 +197,13 @@ def get_plan(task_name: str, embodiment: str) -> PlanFn:
     have = sorted(t for t, f in _PLANS if f == family)
     raise KeyError(f"no expert plan for task {task_name!r} on {embodiment!r} (family {family!r}); "
                    f"plans for that family: {have}") from None
+
+
+def get_end_phase(task_name: str, embodiment: str) -> int | None:
+  """The first phase in which a settled success ends an episode of ``task_name`` on ``embodiment``
+  (``register``'s ``end_phase``); None: the plan's last phase."""
+  get_plan(task_name, embodiment)  # raises for a missing plan
+  return _END.get((task_name, embodiments.get(embodiment).family))
 
 
 def get_replan_phases(task_name: str, embodiment: str) -> tuple[int, ...]:
@@ -304,6 +326,7 @@ class Expert:
     self.plan_fn = get_plan(self.task.name, self.embodiment)
     self.replan_phases = get_replan_phases(self.task.name, self.embodiment)
     self.replan_phase = self.replan_phases[0] if self.replan_phases else None  # the first (None: none)
+    self.end_phase = get_end_phase(self.task.name, self.embodiment)
     self.settle_steps = int(settle_steps)
     self.is_hand = self.scene.family == "human_hand"
     # The controller's own ArmPlans only set defaults the expert's scripts override.
@@ -338,6 +361,16 @@ class Expert:
         raise ValueError("a re-planned task needs the same phase lengths in every environment")
       out.append(int(at[0]))
     return tuple(out)
+
+  def end_start(self, scripts: scripted.Script) -> np.ndarray:
+    """``(B,)`` the control step from which a settled success ends each episode: the start of
+    phase ``end_phase`` (default the last phase)."""
+    ends = np.asarray(scripts.phase_end)
+    k = ends.shape[-1] - 1 if self.end_phase is None else self.end_phase
+    if k >= ends.shape[-1]:
+      raise ValueError(f"end_phase {k} of {self.task.name!r} on {self.embodiment!r}: its plan has only "
+                       f"{ends.shape[-1]} phases")
+    return ends[..., k - 1].reshape(-1) if k > 0 else np.zeros(ends.reshape(-1, ends.shape[-1]).shape[0], np.int64)
 
   def replan_step(self, scripts: scripted.Script) -> int | None:
     """The control step at which the first :meth:`replan` is due (the start of phase
@@ -471,7 +504,7 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
   replan_at = dict(zip(expert.replan_steps(scripts), expert.replan_phases))  # control step -> phase
   phase_end = np.asarray(scripts.phase_end)
   n_max = int(phase_end[:, -1].max())
-  last_start = phase_end[:, -2] if phase_end.shape[1] > 1 else np.zeros(B, np.int64)
+  last_start = expert.end_start(scripts)
   streak = np.zeros(B, np.int64)
   done = np.zeros(B, bool)
   n_frames = np.full(B, n_max + 1, np.int64)

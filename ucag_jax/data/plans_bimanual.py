@@ -445,6 +445,14 @@ _HU_BACK_OFF_M = 0.06  # the giver's opened hand is first drawn back this far al
 _HU_HANDOVER_CREEP_M = np.array([[-0.015, -0.012], [-0.008, -0.012]], np.float32)
 _HU_HANDOVER_NEAR_M = 0.06  # an object this close (xy) to the spot has been set down there
 _HU_HANDOVER_REPLAN_PHASE = 19  # the receiver's first phase: re-planned on where the object came to rest
+# A receiver whose first grasp does not hold the object (its hold phase, _HU_RECV_HELD_PHASE, ends
+# without the task's success) lets go, rises and takes it again where it lies, its phases
+# re-planned at _HU_RETRY_PHASE; a success in the first hold phase ends the episode there
+# (``end_phase``), so the second attempt runs only for those that need it. Seeds 0-199: it holds 3
+# of the 11 objects the first grasp does not (seeds 90, 91, 116; 192/200 with it, 189 without);
+# the others lie tipped over or out of the receiver's reach by then.
+_HU_RECV_HELD_PHASE = 24
+_HU_RETRY_PHASE = 27
 _HU_REDRAG_PHASE = 12  # the giver's second drag (a loaf left diagonal): re-planned on where the loaf lies
 # The loaf turns ~50 deg about z in the giver's hand (the thumb on its top, the fingers curling
 # round its front end; taken 1.5 cm higher than for lift_object it turns 45-55 deg instead of
@@ -503,10 +511,17 @@ _HU_GIVE_CARRY_PHASES = (5, 6, 7)
 # How far the loaf turns in the giver's hand depends on its yaw relative to the fingers as it is
 # taken: ~50 deg when it points a few degrees the way it then turns (+z in the right hand), 60-65
 # deg when it points the other way (from there the drag no longer turns it back). The giver's hand
-# is turned about z to the loaf's start yaw less _HU_GIVE_YAW_BIAS_RAD that way while it comes down
-# and closes (its first _HU_GIVE_YAW_PHASES phases), then back as it lifts. Per object (bread, carton).
+# is turned about z towards the loaf's start yaw, _HU_GIVE_YAW_SHORT_RAD short of it (its fingers
+# nearer to straight ahead than the loaf), while it comes down and closes (its first
+# _HU_GIVE_YAW_PHASES phases), then back as it lifts. Per object (bread, carton). Turned that much
+# past the yaw of a loaf pointing outwards (against the way it turns), as for one pointing
+# inwards, the closing fingers pushed it 1.3-2 cm forward in the hand, and it turned ~65 deg by
+# the set-down (~51 for the others): 16 of the 95 loaves of seeds 0-199, which the first push then
+# turned on to lie across (the end grasp held 10). Turned short of it they are taken like the
+# others (seeds 0-199: 192/200 against 184, bread 89/95 against 81; 0.075 rad short of an
+# outward loaf: 190/200).
 _HU_GIVE_YAW_ON = np.array([1.0, 0.0], np.float32)
-_HU_GIVE_YAW_BIAS_RAD = np.array([0.05, 0.0], np.float32)
+_HU_GIVE_YAW_SHORT_RAD = np.array([0.05, 0.0], np.float32)
 _HU_GIVE_YAW_MAX_RAD = 0.35  # the loaf starts within 0.2 rad of x
 # The carton (square: its yaw taken modulo 90 deg) tips 12-30 deg in the giver's hand, and falls
 # when set down or lies out of the receiver's reach, when it starts within a band of yaws
@@ -558,10 +573,16 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   n_r = n_r / geometry.safe_norm(n_r, keepdims=True)  # safe: the palm normal is near horizontal
   u = jnp.stack([jnp.cos(yaw0), jnp.sin(yaw0), jnp.zeros(())])  # the loaf's axis (where it lies)
   along_n = jnp.sum(u * n_r)
-  across = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & down & (obj == 0)
+  across2 = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & (obj == 0)
+  across = across2 & down
   at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_DZ_M, 0.0) * _E_Z
   at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_IN_M, 0.0) * n_r  # towards the midline
   at_r = at_r - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
+  # The second attempt (re-planned at _HU_RETRY_PHASE) takes the object wherever it lies now.
+  at_r2 = pos.at[2].set(rest_z) + off_r
+  at_r2 = at_r2 + jnp.where((obj == 0) & ~across2, _HU_RECV_DZ_M, 0.0) * _E_Z
+  at_r2 = at_r2 + jnp.where((obj == 0) & ~across2, _HU_RECV_IN_M, 0.0) * n_r
+  at_r2 = at_r2 - jnp.where(across2, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u
   a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
   home_g, home_r = p1_world[giver], p1_world[recv]
@@ -612,10 +633,20 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
       (20, home_g, 1.0, at_r, g_hold, _HU_SLOW_M, Tp),
       (30, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
       (_HU_RECV_HOLD_STEPS, home_g, 1.0, at_r + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
+      # not held: the receiver lets go, rises and takes the object again where it lies (re-planned)
+      (15, home_g, 1.0, at_r + 0.10 * _E_Z, 1.0, 0.01, Tp),
+      (15, home_g, 1.0, at_r + 0.16 * _E_Z, 1.0, 0.02, Tp),
+      (25, home_g, 1.0, at_r2 + _HU_ABOVE_M * _E_Z, 1.0, 0.02, Tp),
+      (20, home_g, 1.0, at_r2, 1.0, 0.02, Tp),
+      (16, home_g, 1.0, at_r2, 1.0, 0.01, Tp),
+      (20, home_g, 1.0, at_r2, g_hold, _HU_SLOW_M, Tp),
+      (30, home_g, 1.0, at_r2 + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
+      (_HU_RECV_HOLD_STEPS, home_g, 1.0, at_r2 + 0.10 * _E_Z, g_hold, _HU_SLOW_M, Tp),
   ]
   approach, closing = _hu_frames(R_world)
   sgn = jnp.where(giver == 1, 1.0, -1.0)  # the way the loaf turns in the giver's hand (about +z: right hand)
-  psi_g = jnp.clip(jnp.mod(yaw0 + np.pi / 2, np.pi) - np.pi / 2 - sgn * jnp.asarray(_HU_GIVE_YAW_BIAS_RAD)[obj],
+  yaw_s = jnp.mod(yaw0 + np.pi / 2, np.pi) - np.pi / 2  # the loaf's yaw, modulo its symmetry
+  psi_g = jnp.clip(yaw_s - jnp.sign(yaw_s) * jnp.asarray(_HU_GIVE_YAW_SHORT_RAD)[obj],
                    -_HU_GIVE_YAW_MAX_RAD, _HU_GIVE_YAW_MAX_RAD) * jnp.asarray(_HU_GIVE_YAW_ON)[obj]
   w = jnp.mod(yaw0 + np.pi / 4, np.pi / 2) - np.pi / 4  # the carton's yaw modulo its square's symmetry
   band = jnp.asarray(_HU_GIVE_CARTON_BAND_RAD)[giver]
@@ -650,7 +681,8 @@ _HUMANOID_TASKS = ("tray_to_plate", "lift_object", "object_in_box", "handover_ob
 FAMILIES: dict[str, tuple[str, ...]] = {
     name: ("humanoid",) if name in _HUMANOID_TASKS else ("bimanual",) for name in PLANS}
 
-REPLAN_PHASE: dict[str, int | tuple] = {"handover_object": (_HU_REDRAG_PHASE, _HU_HANDOVER_REPLAN_PHASE)}
+REPLAN_PHASE: dict[str, int | tuple] = {"handover_object": (_HU_REDRAG_PHASE, _HU_HANDOVER_REPLAN_PHASE, _HU_RETRY_PHASE)}
+END_PHASE: dict[str, int] = {"handover_object": _HU_RECV_HELD_PHASE}
 
 for _name, _fn in PLANS.items():
-  experts.register(_name, FAMILIES[_name], replan_phase=REPLAN_PHASE.get(_name))(_fn)
+  experts.register(_name, FAMILIES[_name], replan_phase=REPLAN_PHASE.get(_name), end_phase=END_PHASE.get(_name))(_fn)

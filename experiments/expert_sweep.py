@@ -1,0 +1,173 @@
+"""Expert success under variants of a plan module's tuning constants, variants run in parallel.
+
+    python experiments/expert_sweep.py VARIANTS.jsonl --embodiment gr1 --task handover_object \\
+        --seeds 200 --jobs 8 --out runs/sweep
+
+``VARIANTS.jsonl``: one JSON object a line, ``{"name": "push25", "set":
+{"_HU_PUSH_M": [0.025, 0.0]}}``; each ``set`` entry replaces a module-level
+constant of ``--module`` (default ``ucag_jax.data.plans_bimanual``) before the
+expert is built (the plans read their constants when they are traced), with
+the constant's own dtype and shape (a mismatch is an error). A variant with
+an empty ``set`` is the plan as committed: put one in as the baseline.
+
+Each variant runs in its own process (fresh module state) pinned to
+``--cores-per-job`` CPU cores, rolls seeds ``seed_offset .. seed_offset +
+seeds - 1`` (a variant's own ``"seed_offset"`` key overrides the flag) with
+the C backend (``experiments/expert_success.py``'s
+``rate``) and writes ``OUT/NAME.json``; a variant whose file exists is
+skipped (the sweep resumes). At the end a table of every variant in OUT,
+best first, is printed. Selecting the best of many variants on one seed
+set overstates its rate: check the winner on other seeds (``--seed-offset``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import importlib
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def coerce_overrides(module_name: str, overrides: dict) -> dict:
+  """``overrides`` as values of the module constants' own types (arrays: same dtype and shape).
+
+  Raises:
+    KeyError: the module has no such constant.
+    ValueError / TypeError: a value that does not fit the constant.
+  """
+  mod = importlib.import_module(module_name)
+  out = {}
+  for key, value in overrides.items():
+    if not hasattr(mod, key):
+      raise KeyError(f"{module_name} has no constant {key!r}")
+    old = getattr(mod, key)
+    if isinstance(old, np.ndarray):
+      new = np.asarray(value, old.dtype)
+      if new.shape != old.shape:
+        raise ValueError(f"{key}: shape {new.shape} given, the constant has {old.shape}")
+    elif isinstance(old, (bool, int, float)):
+      new = type(old)(value)
+    else:
+      raise TypeError(f"{key}: only numpy arrays and numbers can be overridden, not {type(old).__name__}")
+    out[key] = new
+  return out
+
+
+def apply_overrides(module_name: str, overrides: dict) -> None:
+  """Replace module-level constants of ``module_name`` (:func:`coerce_overrides`)."""
+  mod = importlib.import_module(module_name)
+  for key, value in coerce_overrides(module_name, overrides).items():
+    setattr(mod, key, value)
+
+
+def _worker(args) -> None:
+  """One variant in this process: apply, roll, write the JSON (``args.one``: the variant's line)."""
+  variant = json.loads(args.one)
+  apply_overrides(args.module, variant.get("set", {}))
+  sys.path.insert(0, str(pathlib.Path(__file__).parent))
+  import expert_success  # noqa: PLC0415
+  offset = int(variant.get("seed_offset", args.seed_offset))
+  seeds = np.arange(offset, offset + args.seeds)
+  r = expert_success.rate(args.embodiment, args.task, seeds, args.batch, args.image_size)
+  r.update(name=variant["name"], set=variant.get("set", {}), seed_offset=offset)
+  out = pathlib.Path(args.out) / f"{variant['name']}.json"
+  tmp = out.with_suffix(".tmp")
+  tmp.write_text(json.dumps(r, default=float))
+  tmp.replace(out)  # atomic: a half-written file never counts as done
+
+
+def _table(out: pathlib.Path) -> str:
+  rows = []
+  for f in sorted(out.glob("*.json")):
+    try:
+      rows.append(json.loads(f.read_text()))
+    except json.JSONDecodeError:
+      print(f"unreadable result {f} (skipped)", file=sys.stderr)
+  rows.sort(key=lambda r: (-r["successes"], r["name"]))
+  lines = ["| variant | seeds from | successes | per object | wall s | set |", "|---|---:|---:|---|---:|---|"]
+  for r in rows:
+    per = ", ".join(f"{o} {k}/{n}" for o, (k, n) in r.get("by_object", {}).items())
+    lines.append(f"| {r['name']} | {r.get('seed_offset', 0)} | {r['successes']}/{r['episodes']} | {per} | {r['wall_s']:.0f} | "
+                 f"`{json.dumps(r['set'])}` |")
+  return "\n".join(lines)
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  ap.add_argument("variants", help="JSON lines: {name, set}")
+  ap.add_argument("--module", default="ucag_jax.data.plans_bimanual")
+  ap.add_argument("--embodiment", default="gr1")
+  ap.add_argument("--task", default="handover_object")
+  ap.add_argument("--seeds", type=int, default=200)
+  ap.add_argument("--seed-offset", type=int, default=0)
+  ap.add_argument("--batch", type=int, default=50)
+  ap.add_argument("--image-size", type=int, default=8)
+  ap.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2))
+  ap.add_argument("--cores-per-job", type=int, default=2)
+  ap.add_argument("--out", default="runs/sweep")
+  ap.add_argument("--one", help=argparse.SUPPRESS)  # internal: run this variant here
+  args = ap.parse_args(argv)
+  out = pathlib.Path(args.out)
+  out.mkdir(parents=True, exist_ok=True)
+  if args.one:
+    _worker(args)
+    return
+  lines = [ln for ln in pathlib.Path(args.variants).read_text().splitlines() if ln.strip()]
+  variants = [json.loads(ln) for ln in lines]
+  names = [v["name"] for v in variants]
+  if len(set(names)) != len(names):
+    raise ValueError(f"{args.variants}: variant names repeat")
+  for v in variants:  # fail early, here, on a misspelt constant or a wrong shape
+    if set(v) - {"name", "set", "seed_offset"}:
+      raise ValueError(f"variant {v.get('name')!r}: unknown keys {sorted(set(v) - {'name', 'set', 'seed_offset'})}")
+    coerce_overrides(args.module, v.get("set", {}))
+  todo = [(v, ln) for v, ln in zip(variants, lines) if not (out / f"{v['name']}.json").exists()]
+  print(f"{len(variants)} variants, {len(variants) - len(todo)} done already, {len(todo)} to run "
+        f"({args.jobs} at a time)", file=sys.stderr, flush=True)
+  cores = sorted(os.sched_getaffinity(0))
+  free = [cores[i * args.cores_per_job:(i + 1) * args.cores_per_job] for i in range(args.jobs)]
+  free = [c for c in free if c] or [cores]
+  t0 = time.time()
+
+  def launch(item, slot):
+    v, ln = item
+    cmd = [sys.executable, __file__, args.variants, "--one", ln, "--module", args.module,
+           "--embodiment", args.embodiment, "--task", args.task, "--seeds", str(args.seeds),
+           "--seed-offset", str(args.seed_offset), "--batch", str(args.batch),
+           "--image-size", str(args.image_size), "--out", str(out)]
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
+    log = open(out / f"{v['name']}.log", "w")
+    p = subprocess.run(["taskset", "-c", ",".join(map(str, slot))] + cmd, env=env, stdout=log,
+                       stderr=subprocess.STDOUT, check=False)
+    return v["name"], p.returncode
+
+  slots = list(free)
+  with concurrent.futures.ThreadPoolExecutor(len(slots)) as pool:
+    pending = {}
+    queue = list(todo)
+    while queue or pending:
+      while queue and slots:
+        slot = slots.pop()
+        fut = pool.submit(launch, queue.pop(0), slot)
+        pending[fut] = slot
+      done, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
+      for fut in done:
+        slots.append(pending.pop(fut))
+        name, rc = fut.result()
+        res = out / f"{name}.json"
+        msg = (f"{json.loads(res.read_text())['successes']}/{args.seeds}" if res.exists()
+               else f"failed (exit {rc}; see {out / (name + '.log')})")
+        print(f"[{time.time() - t0:6.0f} s] {name}: {msg}", file=sys.stderr, flush=True)
+  print(_table(out))
+
+
+if __name__ == "__main__":
+  main()
