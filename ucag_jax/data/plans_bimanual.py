@@ -448,9 +448,9 @@ _HU_HANDOVER_REPLAN_PHASE = 19  # the receiver's first phase: re-planned on wher
 # A receiver whose first grasp does not hold the object (its hold phase, _HU_RECV_HELD_PHASE, ends
 # without the task's success) lets go, rises and takes it again where it lies, its phases
 # re-planned at _HU_RETRY_PHASE; a success in the first hold phase ends the episode there
-# (``end_phase``), so the second attempt runs only for those that need it. Seeds 0-199: it holds 3
-# of the 11 objects the first grasp does not (seeds 90, 91, 116; 192/200 with it, 189 without);
-# the others lie tipped over or out of the receiver's reach by then.
+# (``end_phase``), so the second attempt runs only for those that need it. Seeds 0-199: it holds 4
+# of the 10 objects the first grasp does not (seeds 34, 91, 116, 145; 194/200 with it, 190
+# without); the others lie tipped over or out of the receiver's reach by then.
 _HU_RECV_HELD_PHASE = 24
 _HU_RETRY_PHASE = 27
 _HU_REDRAG_PHASE = 12  # the giver's second drag (a loaf left diagonal): re-planned on where the loaf lies
@@ -475,7 +475,11 @@ _HU_LOAF_HALF_L_M = 0.055
 _HU_REL_C_M = np.array([-0.006, 0.026], np.float32)  # release centre from the spot: along x, along n_g
 _HU_REL_YAW = np.radians(50.0)
 _HU_REDRAG_CLIP_M = 0.03
-_HU_REDRAG_START_M = 0.02
+# The second push starts this far back across (along -n_g) from the set-down pose shifted with the
+# loaf's back end. Seeds 0-199 / 200-399 by 0 / 1 / 2 / 3 cm: 195 / 194 / 192 / 186 and 186 / 188 /
+# 184 / 177 of 200 (further back the hand comes down on the loaf's side and tips it over); held-out
+# seeds 1000-1199: 179 with 1 cm, 176 with 2 (experiments/sweeps/handover_object_*.jsonl).
+_HU_REDRAG_START_M = 0.01
 _HU_RELIEF_STEPS = 10
 # A loaf the push turned on past ~60 deg lies across the midline (yaw 70-85 deg at the re-plan,
 # ~1 in 9 loaves) and the receiver takes it by its end, across the loaf's 4 cm width: aimed at its
