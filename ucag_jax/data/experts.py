@@ -29,10 +29,10 @@ episode's maximum length in control steps. :func:`script_from_phases` builds a
 Episode end. An episode ends once the task's success check (``EnvState.success``)
 has held for ``settle_steps`` consecutive control steps while the plan's last
 phase is in force (so a place ends after the release, not when the cube first
-touches the plate), or at ``phase_end[-1]``. A plan registered with an
-``end_phase`` may end from that phase on: its later phases are a second
-attempt that only episodes the first one did not finish run. It is a success if the check holds
-at its end. A plan registered with a ``replan_phase`` (one phase index or
+touches the plate), or at ``phase_end[-1]``. It is a success if the check holds
+at its end. A plan registered with an ``end_phase`` may end from that phase on:
+its later phases are a second attempt, run only by episodes the first one did
+not finish. A plan registered with a ``replan_phase`` (one phase index or
 several) is planned again when each of those phases begins (:meth:`Expert.replan`). :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
 successful environments into schema-valid episodes (failures are counted, not
 stored).
@@ -370,7 +370,7 @@ class Expert:
     if k >= ends.shape[-1]:
       raise ValueError(f"end_phase {k} of {self.task.name!r} on {self.embodiment!r}: its plan has only "
                        f"{ends.shape[-1]} phases")
-    return ends[..., k - 1].reshape(-1) if k > 0 else np.zeros(ends.reshape(-1, ends.shape[-1]).shape[0], np.int64)
+    return ends[..., k - 1].reshape(-1) if k > 0 else np.zeros(ends[..., 0].size, np.int64)
 
   def replan_step(self, scripts: scripted.Script) -> int | None:
     """The control step at which the first :meth:`replan` is due (the start of phase

@@ -577,16 +577,18 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   n_r = n_r / geometry.safe_norm(n_r, keepdims=True)  # safe: the palm normal is near horizontal
   u = jnp.stack([jnp.cos(yaw0), jnp.sin(yaw0), jnp.zeros(())])  # the loaf's axis (where it lies)
   along_n = jnp.sum(u * n_r)
-  across2 = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & (obj == 0)
-  across = across2 & down
-  at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_DZ_M, 0.0) * _E_Z
-  at_r = at_r + jnp.where(down & (obj == 0) & ~across, _HU_RECV_IN_M, 0.0) * n_r  # towards the midline
-  at_r = at_r - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
+  lies_across = (jnp.abs(along_n) > np.sin(_HU_RECV_ACROSS_RAD)) & (obj == 0)
+
+  def loaf_grasp(at, along, across):
+    """The receiver's grasp point ``at`` moved for a loaf lying along x or across."""
+    at = at + jnp.where(along, _HU_RECV_DZ_M, 0.0) * _E_Z
+    at = at + jnp.where(along, _HU_RECV_IN_M, 0.0) * n_r  # towards the midline
+    return at - jnp.where(across, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u  # towards the receiver's end
+
+  across = lies_across & down
+  at_r = loaf_grasp(at_r, down & (obj == 0) & ~across, across)
   # The second attempt (re-planned at _HU_RETRY_PHASE) takes the object wherever it lies now.
-  at_r2 = pos.at[2].set(rest_z) + off_r
-  at_r2 = at_r2 + jnp.where((obj == 0) & ~across2, _HU_RECV_DZ_M, 0.0) * _E_Z
-  at_r2 = at_r2 + jnp.where((obj == 0) & ~across2, _HU_RECV_IN_M, 0.0) * n_r
-  at_r2 = at_r2 - jnp.where(across2, _HU_RECV_END_M * jnp.sign(along_n), 0.0) * u
+  at_r2 = loaf_grasp(pos.at[2].set(rest_z) + off_r, (obj == 0) & ~lies_across, lies_across)
   a_g = _pick([R_world[0, :, 2], R_world[1, :, 2]], giver).at[2].set(0.0)
   back_off = -_HU_BACK_OFF_M * a_g / geometry.safe_norm(a_g, keepdims=True) + 0.01 * _E_Z  # safe: near horizontal
   home_g, home_r = p1_world[giver], p1_world[recv]
