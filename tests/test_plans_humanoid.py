@@ -70,12 +70,12 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
 
 
 def test_handover_receiver_takes_the_object_again_when_its_first_grasp_fails():
-  """Seed 91: the receiver's first grasp of the loaf does not hold it; the episode does not end
+  """Seed 48: the receiver's first grasp of the loaf does not hold it; the episode does not end
   there but runs the second attempt (re-planned on where the loaf lies), which holds it. An
   episode whose first attempt succeeds ends in the first attempt's hold phase (``end_phase``)."""
   env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
   expert = experts.Expert(env)
-  seeds = np.array([91, _SEEDS["handover_object"]])
+  seeds = np.array([48, _SEEDS["handover_object"]])
   res = experts.run(env, experts.seed_keys(seeds), record=False, seeds=seeds, expert=expert)
   state = env.reset_batch(experts.seed_keys(seeds))
   scripts = expert.scripts(state, env.observe(state))

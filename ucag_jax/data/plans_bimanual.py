@@ -448,9 +448,9 @@ _HU_HANDOVER_REPLAN_PHASE = 19  # the receiver's first phase: re-planned on wher
 # A receiver whose first grasp does not hold the object (its hold phase, _HU_RECV_HELD_PHASE, ends
 # without the task's success) lets go, rises and takes it again where it lies, its phases
 # re-planned at _HU_RETRY_PHASE; a success in the first hold phase ends the episode there
-# (``end_phase``), so the second attempt runs only for those that need it. Seeds 0-199: it holds 4
-# of the 10 objects the first grasp does not (seeds 34, 91, 116, 145; 194/200 with it, 190
-# without); the others lie tipped over or out of the receiver's reach by then.
+# (``end_phase``), so the second attempt runs only for those that need it. Seeds 0-199: it holds 5
+# of the 9 objects the first grasp does not (seeds 48, 69, 80, 92, 116: 196/200 with it; when it
+# came, 4 of 10: 194 against 190); the others lie tipped over or out of the receiver's reach by then.
 _HU_RECV_HELD_PHASE = 24
 _HU_RETRY_PHASE = 27
 _HU_REDRAG_PHASE = 12  # the giver's second drag (a loaf left diagonal): re-planned on where the loaf lies
@@ -512,6 +512,13 @@ _HU_RECV_IN_M = 0.015
 # carton's set-down spot at x = 0.115). The loaf keeps _HU_TILT_RAD (with 0.15: bread 1/16, seeds 0-39).
 _HU_GIVE_CARRY_TILT_RAD = np.array([_HU_TILT_RAD, 0.0], np.float32)
 _HU_GIVE_CARRY_PHASES = (5, 6, 7)
+# How far the giver lifts the object above where it took it to carry it over, per object (bread,
+# carton). The loaf is carried low, its bottom ~1 cm off the table: lifted 6 cm (as the carton), it
+# swung on in the hand as it went, and ~1 in 6 loaves came down turned 58-66 deg instead of ~50
+# (47 of 301 loaves of seeds 0-399 and 1000-1199), from where the first drag turned them on to
+# lie across (27 of those 47 held). Seeds 0-199 / 200-399 / 1000-1199 by 6 / 1 / 0 cm: 194 / 195
+# / 194, 188 / 186 / 185 and 179 / 191 / 189 of 200 (1 cm up: 14 of 305 loaves turned >= 56 deg).
+_HU_GIVE_CARRY_DZ_M = np.array([0.01, 0.06], np.float32)
 # How far the loaf turns in the giver's hand depends on its yaw relative to the fingers as it is
 # taken: ~50 deg when it points a few degrees the way it then turns (+z in the right hand), 60-65
 # deg when it points the other way (from there the drag no longer turns it back). The giver's hand
@@ -521,11 +528,14 @@ _HU_GIVE_CARRY_PHASES = (5, 6, 7)
 # past the yaw of a loaf pointing outwards (against the way it turns), as for one pointing
 # inwards, the closing fingers pushed it 1.3-2 cm forward in the hand, and it turned ~65 deg by
 # the set-down (~51 for the others): 16 of the 95 loaves of seeds 0-199, which the first push then
-# turned on to lie across (the end grasp held 10). Turned short of it they are taken like the
-# others (seeds 0-199: 192/200 against 184, bread 89/95 against 81; 0.075 rad short of an
-# outward loaf: 190/200).
+# turned on to lie across (the end grasp held 10); turned 0.05 rad short of it, 192/200 against
+# 184. With the low carry (_HU_GIVE_CARRY_DZ_M) a loaf pointing outwards by > 5 deg within 9 cm of
+# the midline is still pushed 2 cm forward as the hand closes, unless the hand stops further
+# short: 25 / 30 / 32 / 32 of 34 such loaves (seeds 0-399, 1000-1199) held at 0.05 / 0.08 / 0.10
+# / 0.12 rad short; with 0.10, seeds 0-199 / 200-399 / 1000-1199 / 2000-2199: 196 / 191 / 191 /
+# 190 of 200 (0.05: 195 / 186 / 191 / -; 0.12: 195 / 192 / - / -).
 _HU_GIVE_YAW_ON = np.array([1.0, 0.0], np.float32)
-_HU_GIVE_YAW_SHORT_RAD = np.array([0.05, 0.0], np.float32)
+_HU_GIVE_YAW_SHORT_RAD = np.array([0.10, 0.0], np.float32)
 _HU_GIVE_YAW_MAX_RAD = 0.35  # the loaf starts within 0.2 rad of x
 # The carton (square: its yaw taken modulo 90 deg) tips 12-30 deg in the giver's hand, and falls
 # when set down or lies out of the receiver's reach, when it starts within a band of yaws
@@ -564,7 +574,7 @@ def plan_handover_object(scene, task, params, p1_world, R_world, qpos) -> script
   put = (spot - creep[0] * n_g + off_g
          + (_HU_RELEASE_DZ_M + jnp.asarray(_HU_GIVE_RELEASE_DZ_M)[obj]) * _E_Z)
   at_g = pos + off_g
-  carry_z = at_g[2] + 0.06
+  carry_z = at_g[2] + jnp.asarray(_HU_GIVE_CARRY_DZ_M)[obj]
   push = put + jnp.asarray(_HU_PUSH_M)[obj] * n_g + jnp.asarray(_HU_PUSH_DZ_M)[obj] * _E_Z
   relief = push - jnp.asarray(_HU_RELIEF_M)[obj] * n_g
   # The receiver grasps the object where it lies once it is down at the spot (the re-plan at
