@@ -89,9 +89,10 @@ def test_handover_receiver_takes_the_object_again_when_its_first_grasp_fails():
 
 
 def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
-  """The loaf turns ~50 deg in the giver's hand; released above the table, pressed and dragged by
-  the withdrawing open hand it lies along x again (within 20 deg), upright and on the receiver's
-  side of the midline when the receiver's phases begin, and the receiver then holds it."""
+  """The loaf, carried over low, turns ~50 deg in the giver's hand; released above the table,
+  pressed and dragged by the withdrawing open hand it lies along x again (within 20 deg), upright
+  and on the receiver's side of the midline when the receiver's phases begin, and the receiver
+  then holds it."""
   from ucag_jax import geometry
   import jax.numpy as jnp
   env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
@@ -101,8 +102,16 @@ def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   choice = np.asarray(res.params.choice)[0]
   assert choice[0] == 0  # the loaf
   state = env.reset_batch(experts.seed_keys(seeds))
-  t = expert.replan_steps(expert.scripts(state, env.observe(state)))[1]  # the receiver's re-plan
+  scripts = expert.scripts(state, env.observe(state))
+  t = expert.replan_steps(scripts)[1]  # the receiver's re-plan
   st = env.scene.static
+  # Carried over low (plans_bimanual._HU_GIVE_CARRY_DZ_M): the loaf's centre stays within 2.5 cm of
+  # its resting height while the giver carries it to the spot (its phase 5).
+  ends = np.asarray(scripts.phase_end)[0]
+  qpos_carry = res.frames["qpos"][0, ends[4]:ends[5]]
+  carry_z = np.asarray([st.object_poses(q)[st.object_index("bread"), 2] for q in qpos_carry])
+  rest_z = float(np.asarray(st.object_poses(res.frames["qpos"][0, 0]))[st.object_index("bread"), 2])
+  assert carry_z.max() - rest_z < 0.025, carry_z.max() - rest_z
   pose = np.asarray(st.object_poses(res.frames["qpos"][0, t]))[st.object_index("bread")]
   R = np.asarray(geometry.quat_to_matrix(jnp.asarray(pose[3:7])))
   yaw = np.degrees(np.arctan2(R[1, 0], R[0, 0]))
