@@ -10,6 +10,13 @@ expert is built (the plans read their constants when they are traced), with
 the constant's own dtype and shape (a mismatch is an error). A variant with
 an empty ``set`` is the plan as committed: put one in as the baseline.
 
+A variant's ``"seeds"`` key, a list of seeds, replaces the range: an
+episode's outcome does not depend on the batch it runs in (the C backend
+steps each environment on its own), so a variant that can only change some
+episodes (say, loaves set down turned > 56 deg) is screened on those seeds
+alone, with the baseline on the same list; its rate on a full range still
+decides.
+
 Each variant runs in its own process (fresh module state) pinned to
 ``--cores-per-job`` CPU cores, rolls seeds ``seed_offset .. seed_offset +
 seeds - 1`` (a variant's own ``"seed_offset"`` key overrides the flag) with
@@ -60,6 +67,27 @@ def coerce_overrides(module_name: str, overrides: dict) -> dict:
   return out
 
 
+_VARIANT_KEYS = {"name", "set", "seed_offset", "seeds"}
+
+
+def check_variant(module_name: str, variant: dict) -> None:
+  """Raise ``ValueError`` (or :func:`coerce_overrides`' errors) for a variant line that cannot run:
+  no name, unknown keys, an empty or non-integer ``seeds`` list, a constant that does not fit."""
+  name = variant.get("name")
+  if not isinstance(name, str) or not name:
+    raise ValueError(f"variant {variant!r}: give it a non-empty string 'name'")
+  if set(variant) - _VARIANT_KEYS:
+    raise ValueError(f"variant {name!r}: unknown keys {sorted(set(variant) - _VARIANT_KEYS)} "
+                     f"(known: {sorted(_VARIANT_KEYS)})")
+  if "seeds" in variant:
+    seeds = variant["seeds"]
+    if not isinstance(seeds, list) or not seeds or not all(isinstance(x, int) and x >= 0 for x in seeds):
+      raise ValueError(f"variant {name!r}: 'seeds' must be a non-empty list of integers >= 0")
+    if len(set(seeds)) != len(seeds):
+      raise ValueError(f"variant {name!r}: 'seeds' repeat")
+  coerce_overrides(module_name, variant.get("set", {}))
+
+
 def apply_overrides(module_name: str, overrides: dict) -> None:
   """Replace module-level constants of ``module_name`` (:func:`coerce_overrides`)."""
   mod = importlib.import_module(module_name)
@@ -74,9 +102,9 @@ def _worker(args) -> None:
   sys.path.insert(0, str(pathlib.Path(__file__).parent))
   import expert_success  # noqa: PLC0415
   offset = int(variant.get("seed_offset", args.seed_offset))
-  seeds = np.arange(offset, offset + args.seeds)
+  seeds = np.asarray(variant["seeds"], np.int64) if "seeds" in variant else np.arange(offset, offset + args.seeds)
   r = expert_success.rate(args.embodiment, args.task, seeds, args.batch, args.image_size)
-  r.update(name=variant["name"], set=variant.get("set", {}), seed_offset=offset)
+  r.update(name=variant["name"], set=variant.get("set", {}), seed_offset=None if "seeds" in variant else offset)
   out = pathlib.Path(args.out) / f"{variant['name']}.json"
   tmp = out.with_suffix(".tmp")
   tmp.write_text(json.dumps(r, default=float))
@@ -94,7 +122,8 @@ def _table(out: pathlib.Path) -> str:
   lines = ["| variant | seeds from | successes | per object | wall s | set |", "|---|---:|---:|---|---:|---|"]
   for r in rows:
     per = ", ".join(f"{o} {k}/{n}" for o, (k, n) in r.get("by_object", {}).items())
-    lines.append(f"| {r['name']} | {r.get('seed_offset', 0)} | {r['successes']}/{r['episodes']} | {per} | {r['wall_s']:.0f} | "
+    start = "list" if r.get("seed_offset", 0) is None else r.get("seed_offset", 0)
+    lines.append(f"| {r['name']} | {start} | {r['successes']}/{r['episodes']} | {per} | {r['wall_s']:.0f} | "
                  f"`{json.dumps(r['set'])}` |")
   return "\n".join(lines)
 
@@ -121,13 +150,11 @@ def main(argv=None):
     return
   lines = [ln for ln in pathlib.Path(args.variants).read_text().splitlines() if ln.strip()]
   variants = [json.loads(ln) for ln in lines]
+  for v in variants:  # fail early, here, on a misspelt constant or a wrong shape
+    check_variant(args.module, v)
   names = [v["name"] for v in variants]
   if len(set(names)) != len(names):
     raise ValueError(f"{args.variants}: variant names repeat")
-  for v in variants:  # fail early, here, on a misspelt constant or a wrong shape
-    if set(v) - {"name", "set", "seed_offset"}:
-      raise ValueError(f"variant {v.get('name')!r}: unknown keys {sorted(set(v) - {'name', 'set', 'seed_offset'})}")
-    coerce_overrides(args.module, v.get("set", {}))
   todo = [(v, ln) for v, ln in zip(variants, lines) if not (out / f"{v['name']}.json").exists()]
   print(f"{len(variants)} variants, {len(variants) - len(todo)} done already, {len(todo)} to run "
         f"({args.jobs} at a time)", file=sys.stderr, flush=True)
@@ -163,7 +190,8 @@ def main(argv=None):
         slots.append(pending.pop(fut))
         name, rc = fut.result()
         res = out / f"{name}.json"
-        msg = (f"{json.loads(res.read_text())['successes']}/{args.seeds}" if res.exists()
+        got = json.loads(res.read_text()) if res.exists() else None
+        msg = (f"{got['successes']}/{got['episodes']}" if got
                else f"failed (exit {rc}; see {out / (name + '.log')})")
         print(f"[{time.time() - t0:6.0f} s] {name}: {msg}", file=sys.stderr, flush=True)
   print(_table(out))
