@@ -72,13 +72,16 @@ _VARIANT_KEYS = {"name", "set", "seed_offset", "seeds"}
 
 def check_variant(module_name: str, variant: dict) -> None:
   """Raise ``ValueError`` (or :func:`coerce_overrides`' errors) for a variant line that cannot run:
-  no name, unknown keys, an empty or non-integer ``seeds`` list, a constant that does not fit."""
+  no name, unknown keys, an empty or non-integer ``seeds`` list (or one given with a
+  ``seed_offset``), a constant that does not fit."""
   name = variant.get("name")
   if not isinstance(name, str) or not name:
     raise ValueError(f"variant {variant!r}: give it a non-empty string 'name'")
   if set(variant) - _VARIANT_KEYS:
     raise ValueError(f"variant {name!r}: unknown keys {sorted(set(variant) - _VARIANT_KEYS)} "
                      f"(known: {sorted(_VARIANT_KEYS)})")
+  if "seeds" in variant and "seed_offset" in variant:
+    raise ValueError(f"variant {name!r}: give 'seeds' or 'seed_offset', not both")
   if "seeds" in variant:
     seeds = variant["seeds"]
     if not isinstance(seeds, list) or not seeds or not all(isinstance(x, int) and x >= 0 for x in seeds):

@@ -28,6 +28,7 @@ def test_overrides_take_the_constants_own_dtype_and_shape():
     ({"name": "a", "seeds": []}, "non-empty list"),
     ({"name": "a", "seeds": [1, 2.5]}, "non-empty list"),
     ({"name": "a", "seeds": [3, 3]}, "repeat"),
+    ({"name": "a", "seeds": [3], "seed_offset": 1000}, "not both"),
 ])
 def test_a_variant_that_cannot_run_is_refused(variant, match):
   with pytest.raises(ValueError, match=match):
