@@ -66,6 +66,8 @@ class EpisodeMeta:
       counted by the generator and never stored).
     seed: the seed that produced it (simulated), -1 otherwise.
     image_size: side S of the stored images and of the intrinsics ``K``.
+    named_objects: scene objects the instruction names, the one acted on first
+      (``Task.named_objects``; the grounding target); empty when unknown.
   """
 
   embodiment: str
@@ -80,6 +82,7 @@ class EpisodeMeta:
   success: bool = True
   seed: int = -1
   image_size: int = 64
+  named_objects: tuple[str, ...] = ()
 
   def __post_init__(self):
     domain_index(self.domain)

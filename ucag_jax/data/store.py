@@ -257,7 +257,7 @@ def _meta_from_json(text) -> schema.EpisodeMeta:
   unknown = set(d) - set(fields)
   if unknown:
     raise StoreError(f"episode meta has unknown fields {sorted(unknown)}")
-  for k in ("paraphrases", "camera_names"):
+  for k in ("paraphrases", "camera_names", "named_objects"):
     if k in d:
       d[k] = tuple(d[k])
   return schema.EpisodeMeta(**d)

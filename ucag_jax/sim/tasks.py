@@ -464,6 +464,11 @@ class Task(abc.ABC):
     """Nouns every instruction of this task contains."""
     return ()
 
+  def named_objects(self, choice: np.ndarray) -> tuple[str, ...]:
+    """Scene objects the instruction names for these choices, the one acted on first (the
+    grounding target: where the policy must look). Host side."""
+    return ()
+
   @abc.abstractmethod
   def _success(self, s: _State, choice: jax.Array) -> jax.Array:
     """``()`` bool success of the state ``s`` (jittable)."""
@@ -572,6 +577,9 @@ class PickCube(Task):
   def nouns(self):
     return ("cube",)
 
+  def named_objects(self, choice):
+    return (_SA_CUBES[int(choice[0])],)
+
   def _success(self, s, choice):
     held = jnp.stack([s.held_by(s.i(c), 0) for c in _SA_CUBES])
     return held[choice[0]]
@@ -604,6 +612,9 @@ class PlaceCubeOnPlate(Task):
   def nouns(self):
     return ("cube", "plate")
 
+  def named_objects(self, choice):
+    return (_SA_CUBES[int(choice[0])], _SA_PLATES[int(choice[1])])
+
   def _success(self, s, choice):
     return _cube_on_plate(s, _SA_CUBES, _SA_PLATES, choice)
 
@@ -627,6 +638,9 @@ class PushCube(Task):
 
   def nouns(self):
     return ("cube",)
+
+  def named_objects(self, choice):
+    return (_SA_CUBES[int(choice[0])],)
 
   def _success(self, s, choice):
     ok = jnp.stack([jnp.stack([s.in_region(s.i(c), f"target_{side}") & s.on_table(s.i(c)) & s.resting(s.i(c))
@@ -658,6 +672,9 @@ class StackCubes(Task):
   def nouns(self):
     return ("cube",)
 
+  def named_objects(self, choice):
+    return (_SA_CUBES[int(choice[0])], _SA_CUBES[int(choice[1])])
+
   def _success(self, s, choice):
     ok = jnp.stack([jnp.stack([s.on(s.i(a), s.i(b)) & s.on_table(s.i(b)) & s.resting(s.i(a)) if a != b
                                else jnp.asarray(False) for b in _SA_CUBES]) for a in _SA_CUBES])
@@ -675,6 +692,9 @@ class PickBread(Task):
     return _single_arm_layout(key, st)
 
   def nouns(self):
+    return ("bread",)
+
+  def named_objects(self, choice):
     return ("bread",)
 
   def _success(self, s, choice):
@@ -727,6 +747,9 @@ class HandoverBlock(Task):
   def nouns(self):
     return ("block",)
 
+  def named_objects(self, choice):
+    return (_BI_CUBES[int(choice[0])],)
+
   def _success(self, s, choice):
     ok = jnp.stack([s.held_by(s.i(c), 1) & s.released_by(s.i(c), 0) for c in _BI_CUBES])
     return ok[choice[0]]
@@ -746,6 +769,9 @@ class LiftTray(Task):
     return _bimanual_layout(key, st, choice[0])
 
   def nouns(self):
+    return ("tray",)
+
+  def named_objects(self, choice):
     return ("tray",)
 
   def _success(self, s, choice):
@@ -786,6 +812,9 @@ class PlaceCubeSidePlate(Task):
   def nouns(self):
     return ("cube", "plate")
 
+  def named_objects(self, choice):
+    return (_BI_CUBES[int(choice[0])], _BI_PLATES[int(choice[1])])
+
   def _success(self, s, choice):
     return _cube_on_plate(s, _BI_CUBES, _BI_PLATES, choice)
 
@@ -805,6 +834,9 @@ class CubesInBox(Task):
 
   def nouns(self):
     return ("cubes", "box")
+
+  def named_objects(self, choice):
+    return _BI_CUBES + ("box",)
 
   def _success(self, s, choice):
     return jnp.all(jnp.stack([s.inside(s.i(c), s.i("box")) & s.resting(s.i(c)) for c in _BI_CUBES]))
@@ -925,6 +957,9 @@ class TrayToPlate(Task):
   def nouns(self):
     return ("tray", "plate")
 
+  def named_objects(self, choice):
+    return (_HU_OBJECTS[int(choice[0])], "plate")
+
   def _success(self, s, choice):
     ok = jnp.stack([s.on(s.i(o), s.i("plate")) & s.resting(s.i(o)) for o in _HU_OBJECTS])
     return ok[choice[0]]
@@ -967,6 +1002,9 @@ class LiftObject(Task):
   def words(self, choice):
     return {"object": _HU_WORDS[_HU_OBJECTS[int(choice[0])]]}
 
+  def named_objects(self, choice):
+    return (_HU_OBJECTS[int(choice[0])],)
+
   def _success(self, s, choice):
     ok = jnp.stack([s.held_by(s.i(o), 0) | s.held_by(s.i(o), 1) for o in _HU_OBJECTS])
     return ok[choice[0]]
@@ -994,6 +1032,9 @@ class ObjectInBox(Task):
   def nouns(self):
     return ("box",)
 
+  def named_objects(self, choice):
+    return (_HU_OBJECTS[int(choice[0])], "box")
+
   def _success(self, s, choice):
     ok = jnp.stack([s.inside(s.i(o), s.i("box")) & s.resting(s.i(o)) for o in _HU_OBJECTS])
     return ok[choice[0]]
@@ -1020,6 +1061,9 @@ class HandoverObject(Task):
 
   def nouns(self):
     return ("hand",)
+
+  def named_objects(self, choice):
+    return (_HU_OBJECTS[int(choice[0])],)
 
   def _success(self, s, choice):
     ok = jnp.stack([jnp.stack([s.held_by(s.i(o), 1 - g) & s.released_by(s.i(o), g) for g in (0, 1)])
