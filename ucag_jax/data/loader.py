@@ -4,7 +4,9 @@ The paper's four stages (§2.2), in order:
 
 1. **Index** (:class:`EpisodeIndex`): every readable episode with its domain
    and length; unreadable, too-short, incomplete (no valid frame) and failed
-   episodes are excluded and counted by reason, with their names. Mixture
+   episodes are excluded and counted by reason, with their names; an episode
+   whose content turns out invalid when it is first read during training is
+   excluded then (``"invalid_content"``, logged), never crashing the run. Mixture
    weights are per domain (:attr:`LoaderConfig.domain_weights`); within a
    domain an episode is drawn with probability proportional to its length, so
    every frame of a domain is equally likely.
@@ -121,7 +123,8 @@ class EpisodeIndex:
   Attributes:
     entries: the usable episodes.
     excluded: reason → count (``"unreadable"``, ``"too_short"``,
-      ``"incomplete"``, ``"failed"``, plus the store's skipped shards).
+      ``"incomplete"``, ``"failed"``, plus the store's skipped shards, and
+      ``"invalid_content"`` for episodes that failed to read during training).
     excluded_names: reason → up to 20 names, for the message.
   """
 
@@ -296,7 +299,8 @@ class Loader:
       lengths = np.array([index.entries[i].length for i in by_dom[d]], np.float64)
       self._member_p[d] = lengths / lengths.sum()
     self._cache: collections.OrderedDict[int, schema.Episode] = collections.OrderedDict()
-    self.read_failures = collections.Counter()
+    self.read_failures = collections.Counter()  # exception type -> episodes excluded for it
+    self.bad_episodes: set[int] = set()  # index entries that failed to read (see _readable)
 
   # ---- info ------------------------------------------------------------------------------------
   @property
@@ -342,7 +346,38 @@ class Loader:
     """The batch for training step ``step`` (numpy, deterministic by ``(seed, step)``)."""
     rng = np.random.default_rng([self.seed, int(step)])
     picks = self.draw(rng, self.cfg.batch_size)
-    return self.make_batch([(self.episode(i), t) for i, t in picks], rng)
+    return self.make_batch([self._readable(i, t, step, b) for b, (i, t) in enumerate(picks)], rng)
+
+  def _readable(self, i: int, t: int, step: int, b: int) -> tuple[schema.Episode, int]:
+    """Episode ``i`` at ``t``; if it cannot be read, it is excluded and sample ``b`` is redrawn.
+
+    The redraws come from their own generator of ``(seed, step, b, attempt)``
+    and skip excluded episodes without reading them, so the batch stays a pure
+    function of ``(seed, step)`` whatever was excluded before (or in another
+    worker process).
+    """
+    from ucag_jax.data import store  # noqa: PLC0415
+    for attempt in range(1000):
+      if attempt:
+        (i, t), = self.draw(np.random.default_rng([self.seed, int(step), b, attempt]), 1)
+      if i in self.bad_episodes:
+        continue
+      try:
+        return self.episode(i), t
+      except (store.StoreError, schema.EpisodeError, OSError) as err:
+        self._exclude(i, err)
+    raise RuntimeError(f"no readable episode in 1000 draws for sample {b} of step {step}:\n"
+                       + self.index.summary())
+
+  def _exclude(self, i: int, err: Exception) -> None:
+    """Leave episode ``i`` out of training from now on: counted, named and logged."""
+    name = self.index.entries[i].name
+    self.bad_episodes.add(i)
+    self.index.exclude("invalid_content", name)
+    self.read_failures[type(err).__name__] += 1
+    log.warning("excluding episode %s from training (%d excluded so far): %s", name, len(self.bad_episodes), err)
+    if all(j in self.bad_episodes for d in self.domains for j in self._members[d]):
+      raise ValueError("every episode the loader samples failed to read:\n" + self.index.summary())
 
   def device_batch(self, step: int, sharding: jax.sharding.Sharding | None = None) -> schema.Batch:
     """:meth:`batch` on the devices, batch axis sharded over all of them (or ``sharding``)."""
