@@ -9,9 +9,10 @@ the prior the learned translator corrects:
    manipulator's angular velocity about the camera's optical axis;
 2. the stacked task ``x (14,)`` — per arm 3 (p0) + 3 (p1) + 1 (ψ) rows — is
    solved for joint-slot displacements by damped least squares on the
-   active columns of ``J``: ``Δu = Aᵀ (A Aᵀ + λ² I)⁻¹ x`` (a 14×14 Cholesky
-   solve per step, finite for any finite input, exact as λ → 0 when A has
-   full row rank);
+   active columns of ``J``: ``Δu = Aᵀ (A Aᵀ + λ² I)⁻¹ x`` (one batched 14×14
+   Cholesky over the H steps, with a scale-aware damping floor so it is finite
+   for finite inputs of any magnitude or rank; exact as λ → 0 when A has full
+   row rank);
 3. ``u_h = state + Δu_h`` on arm/waist slots; gripper/hand slots get
    ``closed + γ (open - closed)``; optional clamping to joint limits.
 
@@ -75,12 +76,37 @@ def anchor_jacobian(chain: kinematics.Chain, q: jax.Array,
   return J * jnp.asarray(geom.arm_valid, J.dtype)[:, None, None]
 
 
+def _array(name: str, x, what: str) -> jax.Array:
+  """``x`` as a numeric JAX array, or a ValueError naming the argument and what it must be."""
+  if isinstance(x, jax.Array):
+    return x
+  try:
+    arr = jnp.asarray(x)
+  except (TypeError, ValueError) as err:
+    raise ValueError(f"{name} must be {what}; got {type(x).__name__} that is not an array ({err})") from None
+  if not (jnp.issubdtype(arr.dtype, jnp.number) or arr.dtype == bool):
+    raise ValueError(f"{name} must be {what}; got dtype {arr.dtype}")
+  return arr
+
+
+def _positive(name: str, v) -> None:
+  """Raise unless ``v`` is > 0 and finite (skipped when ``v`` is traced: under jit it cannot be read)."""
+  if isinstance(v, jax.core.Tracer):
+    return
+  try:
+    f = float(v)
+  except (TypeError, ValueError):
+    raise ValueError(f"{name} must be a positive number (m), got {v!r}") from None
+  if not (f > 0 and np.isfinite(f)):
+    raise ValueError(f"{name} must be > 0 and finite (m), got {f}")
+
+
 def _split_state(state, state_mask, J, robot):
-  if isinstance(state, (tuple, list)):
+  if isinstance(state, (tuple, list)) and len(state) != layout.COMMAND_DIM:
     if len(state) != 2:
       raise ValueError("state must be an (80,) array or a (values (80,), mask (80,)) pair")
     state, state_mask = state
-  state = jnp.asarray(state)
+  state = _array("state", state, "an (80,) array in the command layout")
   if state.shape != (layout.COMMAND_DIM,):
     raise ValueError(f"state must have shape (80,) in the command layout, got {tuple(state.shape)}")
   if state_mask is None:
@@ -95,6 +121,53 @@ def _split_state(state, state_mask, J, robot):
   return state, state_mask
 
 
+def _rotation(T: jax.Array, dtype) -> jax.Array:
+  """The rotation block ``R_base_cam (3, 3)`` of ``T``: checked when concrete, polished under jit.
+
+  A concrete ``T`` whose block is not a rotation (``max |RᵀR - I| > 1e-3`` or
+  ``det R < 0``) is refused with a ValueError. A traced one cannot be checked;
+  it goes through one Newton–Schulz polar step ``R (3 I - RᵀR) / 2``, which
+  leaves a rotation unchanged, makes a nearly orthonormal block (float32
+  drift, a slightly scaled camera) orthonormal to second order in its error,
+  and keeps any finite block finite (a zero block, e.g. a masked sample's
+  ``T``, stays zero and moves nothing).
+  """
+  R = T[:3, :3].astype(dtype)
+  if not isinstance(R, jax.core.Tracer):
+    Rn = np.asarray(R, np.float64)
+    err = np.abs(Rn.T @ Rn - np.eye(3)).max() if np.isfinite(Rn).all() else np.inf
+    if not (err <= 1e-3 and np.linalg.det(Rn) > 0):
+      raise ValueError(f"T (T_base_cam) must have a rotation as its 3x3 block (orthonormal, det +1); got "
+                       f"max |RᵀR - I| = {err:.3g}, det = {np.linalg.det(Rn) if np.isfinite(Rn).all() else np.nan:.3g}")
+  # Elementwise 3x3 products (no dot ops): small enough to fuse with their neighbours.
+  RtR = jnp.sum(R[:, :, None] * R[:, None, :], axis=0)
+  return jnp.sum(R[:, :, None] * (1.5 * jnp.eye(3, dtype=dtype) - 0.5 * RtR)[None], axis=1)
+
+
+def _cholesky(M: jax.Array) -> jax.Array:
+  """Lower Cholesky factor of SPD ``(*, n, n)`` (``M`` is symmetric by construction: no symmetrising)."""
+  return jax.lax.linalg.cholesky(M, symmetrize_input=False)
+
+
+def _cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
+  """``(L Lᵀ)⁻¹ b`` for ``L (*, n, n)``, ``b (*, n, k)``."""
+  y = jax.lax.linalg.triangular_solve(L, b, left_side=True, lower=True)
+  return jax.lax.linalg.triangular_solve(L, y, left_side=True, lower=True, transpose_a=True)
+
+
+# Per arm, the 7 task rows are [p0 xyz, p1 xyz, ψ]; a row's mask is its anchor's (all three camera
+# channels) or, for ψ, both of sin/cos Δψ. Row groups: p0, p1, ψ (index into the 7 rows).
+_ROWS_PER_GROUP = (3, 3, 1)  # task rows of each group
+_J_ROWS_PER_GROUP = (3, 3, 3)  # rows of J (p0, p1, angular) of each group
+
+
+def _expand_groups(grp: jax.Array, reps: tuple[int, ...]) -> jax.Array:
+  """``(..., 3)`` per-group values → ``(..., sum(reps))`` per row (slices, no gather)."""
+  return jnp.concatenate([jnp.broadcast_to(grp[..., i:i + 1], grp.shape[:-1] + (n,)) for i, n in enumerate(reps)],
+                         -1)
+_N_ROWS = 14
+
+
 def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
               state_mask: jax.Array | None = None,
               motion_mask: jax.Array | None = None,
@@ -106,28 +179,52 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
               rot_weight_m: float = DEFAULT_ROT_WEIGHT_M) -> tuple[jax.Array, jax.Array]:
   """Camera-frame motion ``g`` → joint-command chunk.
 
+  Masked-out data never reach the result: motion entries that ``motion_mask``
+  marks invalid, ``J`` columns of slots outside the state mask (and the hand
+  slots), rows of a manipulator that ``robot`` lacks or whose motion is never
+  valid, and state / hand values of masked slots are *selected* away
+  (``jnp.where``) before any arithmetic, so NaN or inf there change no valid
+  output bit (and give no NaN gradient).
+
   Args:
     g: ``(H, 30)`` motion chunk (layout.MOTION_DIM), relative to the current
       frame, in the current camera frame.
     state: ``(80,)`` current joint positions in the command layout, or a
       ``(values (80,), mask (80,))`` pair.
-    T: ``(4, 4)`` ``T_base_cam`` (camera points → base frame).
+    T: ``(4, 4)`` ``T_base_cam`` (camera points → base frame). Only its
+      rotation block is used: a concrete ``T`` whose block is not a rotation
+      (to 1e-3) is refused; under jit the block gets one Newton–Schulz polar
+      step ``R (3 I - RᵀR) / 2`` (a rotation is unchanged, float32 drift is
+      removed to second order; see :func:`_rotation`).
     J: ``(2, 9, 80)`` anchor Jacobian in the base frame (:func:`anchor_jacobian`).
     state_mask: ``(80,)`` bool valid slots; defaults to the pair's mask, then
       ``robot.command_mask``, then the slots with a nonzero column in ``J``.
     motion_mask: ``(H, 30)`` bool valid motion entries (default: all).
     robot: optional :class:`RobotGeometry` giving the hand open/closed maps,
-      joint limits and mask in one argument.
+      joint limits, present manipulators and mask in one argument.
     hand_open, hand_closed: ``(80,)`` joint values at γ = 1 / 0 in the hand
       slots. Without them (and without ``robot``) hand slots receive γ itself.
     clamp_to_limits: clamp to ``robot.q_lo / q_hi`` when ``robot`` is given.
-    damping_m: λ of the damped least squares (m).
+    damping_m: λ > 0 of the damped least squares (m).
     rot_weight_m: weight (m per rad) of the Δψ row relative to position rows.
 
   Returns:
     ``commands (H, 80)`` and ``mask (H, 80)`` bool; masked slots are zero.
+
+  The solve, for all H steps at once: with ``A (14, 80)`` the task rows on the
+  joint columns, ``c = max(max|A|, λ)`` and ``A' = A / c``, step h solves
+  ``(W_h A' A'ᵀ W_h + λ'² I) y_h = W_h x_h`` (``W_h`` the 0/1 row mask) by
+  Cholesky — one factorisation with H right-hand sides when every step keeps
+  the same rows, else one batched over the steps — and ``Δu_h = A'ᵀ y_h / c``, which is exactly
+  ``Aᵀ (A Aᵀ + λ² I)⁻¹ x`` on the kept rows. The damping is scale-aware:
+  ``λ'² = max((λ / c)², 16 ε max diag(A' A'ᵀ))`` (ε the dtype's epsilon), so
+  the factorisation stays positive definite for J of any magnitude or rank;
+  at ordinary scale (``|J| ≲ 1 m``, λ = 5 mm) the floor is below (λ / c)²
+  and the result is today's damped least squares.
   """
-  g = jnp.asarray(g)
+  g = _array("g", g, "an (H, 30) motion chunk")
+  T = _array("T", T, "a (4, 4) T_base_cam array")
+  J = _array("J", J, f"a {JACOBIAN_SHAPE} anchor Jacobian array")
   if g.ndim != 2 or g.shape[-1] != layout.MOTION_DIM:
     raise ValueError(f"g must have shape (H, 30), got {tuple(g.shape)}; vmap for batches")
   if tuple(T.shape) != (4, 4):
@@ -135,64 +232,90 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
   if tuple(J.shape) != JACOBIAN_SHAPE:
     raise ValueError(f"J must have shape {JACOBIAN_SHAPE} (arm, [p0 xyz, p1 xyz, ang xyz], slot), "
                      f"got {tuple(J.shape)}")
+  _positive("damping_m", damping_m)
   state, smask = _split_state(state, state_mask, J, robot)
   H = g.shape[0]
   mmask = jnp.ones((H, layout.MOTION_DIM), bool) if motion_mask is None else jnp.asarray(motion_mask, bool)
   if mmask.shape != g.shape:
     raise ValueError(f"motion_mask must have shape {tuple(g.shape)}, got {tuple(mmask.shape)}")
   dtype = jnp.result_type(g.dtype, T.dtype, J.dtype, state.dtype)
+  if not jnp.issubdtype(dtype, jnp.floating):
+    dtype = jnp.result_type(dtype, jnp.float32)
 
-  hand_slot = jnp.zeros((2, layout.COMMAND_DIM), bool)
-  hand_slot = hand_slot.at[0, layout.CMD_BLOCKS["left_hand"]].set(True)
-  hand_slot = hand_slot.at[1, layout.CMD_BLOCKS["right_hand"]].set(True)
-  hand_slot = hand_slot & smask[None]
+  hand_slot = np.zeros((2, layout.COMMAND_DIM), bool)
+  hand_slot[0, layout.CMD_BLOCKS["left_hand"]] = True
+  hand_slot[1, layout.CMD_BLOCKS["right_hand"]] = True
+  hand_slot = jnp.asarray(hand_slot) & smask[None]  # (2, 80)
   if robot is not None:
     hand_open = robot.hand_open if hand_open is None else hand_open
     hand_closed = robot.hand_closed if hand_closed is None else hand_closed
-  if hand_open is None:
-    hand_open = jnp.ones(layout.COMMAND_DIM, dtype)
-  if hand_closed is None:
-    hand_closed = jnp.zeros(layout.COMMAND_DIM, dtype)
+  hand_open = (jnp.ones(layout.COMMAND_DIM, dtype) if hand_open is None
+               else _array("hand_open", hand_open, "an (80,) array of joint values at γ = 1"))
+  hand_closed = (jnp.zeros(layout.COMMAND_DIM, dtype) if hand_closed is None
+                 else _array("hand_closed", hand_closed, "an (80,) array of joint values at γ = 0"))
+  for name, v in (("hand_open", hand_open), ("hand_closed", hand_closed)):
+    if tuple(v.shape) != (layout.COMMAND_DIM,):
+      raise ValueError(f"{name} must have shape (80,) in the command layout (joint values of the hand "
+                       f"slots), got {tuple(v.shape)}")
   joint_cols = smask & ~jnp.any(hand_slot, axis=0)  # arm + waist (+ base) slots
+  arm_ok = jnp.ones(2, bool) if robot is None else jnp.asarray(robot.arm_valid, bool)
 
-  R_bc = T[:3, :3].astype(dtype)
+  # Select, never multiply: 0 · NaN = NaN. Everything masked is replaced by 0 here, once.
+  g = jnp.where(mmask, g, 0).astype(dtype)
+  state = jnp.where(smask, state, 0).astype(dtype)
+  hand_any = jnp.any(hand_slot, axis=0)
+  hand_open = jnp.where(hand_any, hand_open, 0).astype(dtype)
+  hand_closed = jnp.where(hand_any, hand_closed, 0).astype(dtype)
+
+  # Task rows and their masks, per step: x (H, 2, 7), w (H, 2, 7).
+  arms = g[:, :2 * layout.BLOCK].reshape(H, 2, layout.BLOCK)
+  marm = mmask[:, :2 * layout.BLOCK].reshape(H, 2, layout.BLOCK)
+  w_grp = jnp.stack([marm[..., 0:3].all(-1), marm[..., 3:6].all(-1), marm[..., 6] & marm[..., 7]], -1)
+  w_grp = w_grp & arm_ok[None, :, None]  # (H, 2, 3)
+  grp_used = jnp.any(w_grp, axis=0)  # (2, 3): groups valid at some step
+  w = _expand_groups(w_grp, _ROWS_PER_GROUP).reshape(H, _N_ROWS)
+
+  R_bc = _rotation(T, dtype)
   axis_b = R_bc[:, 2]  # the camera's optical axis in the base frame
-  Jc = J.astype(dtype) * joint_cols.astype(dtype)  # (2, 9, 80)
-  A_rows = jnp.concatenate([
-      jnp.concatenate([Jc[m, 0:3], Jc[m, 3:6], rot_weight_m * (axis_b @ Jc[m, 6:9])[None]], axis=0)
-      for m in range(2)], axis=0)  # (14, 80)
+  dp = jnp.sum(arms[..., 0:6].reshape(H, 2, 2, 1, 3) * R_bc, axis=-1)  # camera → base, (H, 2, 2, 3)
+  dpsi = geometry.safe_atan2(arms[..., 6], arms[..., 7])
+  x = jnp.concatenate([dp.reshape(H, 2, 6), (rot_weight_m * dpsi)[..., None]], -1).reshape(H, _N_ROWS)
+  x = jnp.where(w, x, 0)
 
-  def one_step(g_h, m_h):
-    rows_x, rows_w = [], []
-    for m, side in enumerate(("left", "right")):
-      b = layout.MOTION_BLOCKS[side].start
-      dp0 = R_bc @ g_h[b:b + 3]
-      dp1 = R_bc @ g_h[b + 3:b + 6]
-      dpsi = geometry.safe_atan2(g_h[b + 6], g_h[b + 7])
-      rows_x += [dp0, dp1, (rot_weight_m * dpsi)[None]]
-      rows_w += [m_h[b:b + 3], m_h[b + 3:b + 6], (m_h[b + 6] & m_h[b + 7])[None]]
-    x = jnp.concatenate(rows_x)
-    w = jnp.concatenate(rows_w).astype(dtype)
-    # Rows are in base coordinates now, but a mask entry belongs to a camera
-    # axis: a row is kept when all three camera channels of its anchor are.
-    w = w.reshape(-1)
-    w3 = jnp.concatenate([jnp.repeat(jnp.min(w[0:3]), 3), jnp.repeat(jnp.min(w[3:6]), 3), w[6:7],
-                          jnp.repeat(jnp.min(w[7:10]), 3), jnp.repeat(jnp.min(w[10:13]), 3), w[13:14]])
-    A = A_rows * w3[:, None]
-    M = A @ A.T + (damping_m ** 2) * jnp.eye(A.shape[0], dtype=dtype)
-    y = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), w3 * x)
-    du = A.T @ y  # (80,)
-    gam = jnp.stack([g_h[layout.MOTION_BLOCKS[s].start + 8] for s in ("left", "right")])
-    gam_ok = jnp.stack([m_h[layout.MOTION_BLOCKS[s].start + 8] for s in ("left", "right")])
-    gam = jnp.clip(gam, 0.0, 1.0)
-    hand_cmd = hand_closed + jnp.einsum("m,mk->k", gam, hand_slot.astype(dtype)) * (hand_open - hand_closed)
-    use_hand = jnp.any(hand_slot & gam_ok[:, None], axis=0)
-    u = jnp.where(use_hand, hand_cmd, state + du)
-    step_any = jnp.any(m_h)
-    u = jnp.where(step_any, u, state)
-    return u
+  J = jnp.where(_expand_groups(grp_used, _J_ROWS_PER_GROUP)[:, :, None] & joint_cols[None, None], J, 0).astype(dtype)
+  A = jnp.concatenate([J[:, 0:6], rot_weight_m * jnp.sum(axis_b[:, None] * J[:, 6:9], axis=1, keepdims=True)],
+                      axis=1).reshape(_N_ROWS, layout.COMMAND_DIM)
 
-  u = jax.vmap(one_step)(g, mmask)
+  # Scale-aware damped least squares (see the docstring): exact rescaling by c, relative floor on λ'².
+  lam = jnp.asarray(damping_m, dtype)
+  c = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(A)), lam))
+  A = A / c
+  G = A @ A.T  # (14, 14)
+  floor = 16 * jnp.finfo(dtype).eps * jax.lax.stop_gradient(jnp.max(jnp.sum(A * A, axis=1)))  # max diag G
+  lam2 = jnp.maximum((lam / c) ** 2, floor)
+  sx = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(x), axis=1, keepdims=True), 1.0))  # (H, 1)
+  eye = lam2 * jnp.eye(_N_ROWS, dtype=dtype)
+  rhs = x / sx
+
+  def shared_mask(_):  # every step keeps the same rows (the usual case): one factorisation, H right sides
+    L = _cholesky(jnp.where(w[0, :, None] & w[0, None, :], G, 0) + eye)
+    return _cho_solve(L, rhs.T).T
+
+  def per_step(_):  # one batched factorisation over the H steps
+    L = _cholesky(jnp.where(w[:, :, None] & w[:, None, :], G, 0) + eye)  # (H, 14, 14)
+    return _cho_solve(L, rhs[..., None])[..., 0]
+
+  y = jax.lax.cond(jnp.all(w == w[0:1]), shared_mask, per_step, None)  # (H, 14)
+  du = (y @ A) * (sx / c)  # (H, 80)
+
+  # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution.
+  gam_ok = marm[..., 8]  # (H, 2)
+  gam = jnp.where(gam_ok, jnp.clip(arms[..., 8], 0.0, 1.0), 0.0)
+  gam_slot = jnp.where(hand_slot[0], gam[:, 0:1], jnp.where(hand_slot[1], gam[:, 1:2], 0.0))  # (H, 80)
+  hand_cmd = hand_closed + gam_slot * (hand_open - hand_closed)
+  use_hand = (hand_slot[0] & gam_ok[:, 0:1]) | (hand_slot[1] & gam_ok[:, 1:2])
+  u = jnp.where(use_hand, hand_cmd, state + du)
+  u = jnp.where(jnp.any(mmask, axis=1, keepdims=True), u, state)  # a fully masked step holds the state
   if robot is not None and clamp_to_limits:
     u = jnp.clip(u, robot.q_lo, robot.q_hi)
   mask = jnp.broadcast_to(smask, u.shape)
