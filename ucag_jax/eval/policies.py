@@ -118,15 +118,25 @@ class OraclePolicy:
 
 
 def load_checkpoint(path: str):
-  """``(params, cfg)`` from a checkpoint file or directory (its saved policy config)."""
+  """``(params, cfg, path)`` from a checkpoint file or directory (its saved policy config).
+
+  Raises:
+    CheckpointError: the file is missing, damaged, or holds no usable policy
+      config (the message names the file); the CLIs report it in one line.
+  """
+  import dataclasses  # noqa: PLC0415
   from ucag_jax.policy import config as config_lib  # noqa: PLC0415
   from ucag_jax.train import checkpoint as ckpt_lib  # noqa: PLC0415
   ck = ckpt_lib.restore(path, hint="run `make train STAGE=3` or pass CKPT=")
   saved = (ck.config or {}).get("policy")
-  if saved is None:
-    raise ValueError(f"{ck.path} stores no policy config (config['policy']); cannot rebuild the model")
-  import dataclasses  # noqa: PLC0415
+  if not isinstance(saved, dict):
+    raise ckpt_lib.CheckpointError(f"{ck.path} stores no policy config (config['policy']); cannot rebuild "
+                                   "the model")
   fields = {f.name for f in dataclasses.fields(config_lib.PolicyConfig)}
-  cfg = config_lib.PolicyConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in saved.items()
-                                   if k in fields})
+  try:
+    cfg = config_lib.PolicyConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in saved.items()
+                                     if k in fields})
+  except (TypeError, ValueError) as e:
+    raise ckpt_lib.CheckpointError(f"{ck.path}: its saved policy config does not build a PolicyConfig "
+                                   f"({type(e).__name__}: {e})") from None
   return ck.params, cfg, ck.path

@@ -15,9 +15,12 @@ through brax, but its async, multi-file, tensorstore-backed layout is more
 machinery than a single-host research run needs, and its on-disk format
 follows orbax's version); one file is atomic with one ``os.replace`` (write
 ``.step_*.npz.tmp.<pid>``, fsync, rename), so a crash never leaves a half
-checkpoint under a real name; zip members carry CRC-32s, so truncation and bit
+checkpoint under a real name (and the next :func:`save` deletes a killed
+writer's temporary); zip members carry CRC-32s, so truncation and bit
 rot are detected on load; the leaves are readable from any language with a zip
-and ``.npy`` reader; and the JSON makes a checkpoint self-describing (no
+and ``.npy`` reader (on load each member's ``.npy`` header is checked against
+its zip entry's size before anything is allocated, so a damaged directory or
+header is a :class:`CheckpointError`, never a ``MemoryError``); and the JSON makes a checkpoint self-describing (no
 pickle, nothing executed on load). bfloat16 has no ``.npy`` dtype, so such
 leaves are stored as their uint16 bit pattern and marked ``stored:
 "bfloat16"`` in the metadata.
@@ -39,6 +42,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import os
 import re
 import time
@@ -228,6 +232,41 @@ def _encode(params: Any, opt_state: Any, key: Any, *, step: int, config: Any,
   return arrays
 
 
+_TMP = re.compile(r"^\.step_\d{8,}\.npz\.tmp\.(\d+)$")
+
+
+def _pid_alive(pid: int) -> bool:
+  try:
+    os.kill(pid, 0)
+  except ProcessLookupError:
+    return False
+  except (PermissionError, OverflowError):  # someone else's process (or not a pid at all: not ours)
+    return True
+  return True
+
+
+def clean_temporaries(ckpt_dir: str) -> list[str]:
+  """Delete ``.step_*.npz.tmp.<pid>`` files of saves that were killed; return the deleted paths.
+
+  A temporary is stale when its writer is gone (no process ``<pid>``) or is
+  this process (whose saves are synchronous, so none of its own is in
+  progress when this runs). Another live process's temporary is left alone.
+  """
+  if not os.path.isdir(ckpt_dir):
+    return []
+  out = []
+  for name in os.listdir(ckpt_dir):
+    m = _TMP.match(name)
+    if m and (int(m.group(1)) == os.getpid() or not _pid_alive(int(m.group(1)))):
+      p = os.path.join(ckpt_dir, name)
+      try:
+        os.remove(p)
+        out.append(p)
+      except FileNotFoundError:
+        pass
+  return out
+
+
 def _write_atomic(path: str, arrays: Mapping[str, np.ndarray]) -> None:
   """``np.savez`` to a temp file in the same directory, fsync, ``os.replace``."""
   d = os.path.dirname(path) or "."
@@ -279,6 +318,7 @@ def save(ckpt_dir: str, params: Any, *, step: int, opt_state: Any = None, key: A
                    extra=extra, params_dtype=params_dtype)
   if jax.process_index() != 0:
     return path
+  clean_temporaries(ckpt_dir)  # a killed save's leftovers
   _write_atomic(path, arrays)
   if keep is not None:
     prune(ckpt_dir, keep)
@@ -322,43 +362,109 @@ def _others(path: str) -> str:
           else "")
 
 
+_DEFLATE_MAX_RATIO = 1100  # deflate cannot expand a byte stream more than ~1032-fold
+
+
+def _member_array(z: zipfile.ZipFile, member: str, path: str) -> np.ndarray:
+  """One ``.npy`` member, its header checked against the zip entry's size before anything is allocated.
+
+  Raises :class:`CheckpointError` (naming the file and the member) for an
+  unsupported compression method or zip version, sizes that disagree (a
+  header claiming more elements than the entry holds), object dtypes (no
+  pickle), or a CRC mismatch.
+  """
+  where = f"checkpoint {path}, member {member}"
+  info = z.getinfo(member)  # KeyError: the caller names the missing leaf
+  if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+    raise CheckpointError(f"{where}: compression method {info.compress_type} (numpy writes 0 = stored or "
+                          "8 = deflated); the zip directory is damaged")
+  archive = os.path.getsize(path)
+  if info.compress_size > archive or info.header_offset > archive:
+    raise CheckpointError(f"{where}: the zip directory claims {info.compress_size} bytes at offset "
+                          f"{info.header_offset} in a {archive}-byte file; it is damaged")
+  limit = info.compress_size if info.compress_type == zipfile.ZIP_STORED else (
+      _DEFLATE_MAX_RATIO * info.compress_size + 1024)
+  if info.file_size > limit:
+    raise CheckpointError(f"{where}: the zip directory claims {info.file_size} bytes uncompressed from "
+                          f"{info.compress_size} stored; it is damaged")
+  with z.open(info) as f:
+    version = np.lib.format.read_magic(f)
+    if version == (1, 0):
+      shape, fortran, dtype = np.lib.format.read_array_header_1_0(f, max_header_size=1 << 16)
+    elif version == (2, 0):
+      shape, fortran, dtype = np.lib.format.read_array_header_2_0(f, max_header_size=1 << 16)
+    else:
+      raise CheckpointError(f"{where}: .npy format version {version} is not one numpy.savez writes")
+    if dtype.hasobject:
+      raise CheckpointError(f"{where}: dtype {dtype} holds Python objects (pickle); refusing to load it")
+    header = f.tell()
+    need = math.prod(shape) * dtype.itemsize if all(d >= 0 for d in shape) else -1  # exact, no overflow
+    if need != info.file_size - header:
+      raise CheckpointError(f"{where}: the .npy header claims shape {tuple(shape)} {dtype} ({need} bytes) "
+                            f"but the zip entry holds {info.file_size - header} bytes of data; it is damaged")
+    data = f.read(need)
+    f.read()  # to the end: the CRC-32 is checked there
+  if len(data) != need:
+    raise CheckpointError(f"{where}: {len(data)} of {need} data bytes; it is truncated")
+  return np.frombuffer(data, dtype).reshape(shape, order="F" if fortran else "C")
+
+
+def _open_zip(path: str) -> zipfile.ZipFile:
+  try:
+    return zipfile.ZipFile(path)
+  except FileNotFoundError:
+    raise CheckpointError(f"checkpoint {path} does not exist{_others(path)}") from None
+
+
+_CORRUPT = (zipfile.BadZipFile, ValueError, EOFError, OSError, UnicodeDecodeError, NotImplementedError,
+            zipfile.LargeZipFile, OverflowError)
+
+
+def _corrupt(path: str, e: BaseException) -> CheckpointError:
+  return CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(e).__name__}: {e}); "
+                         f"delete it and resume from an older one{_others(path)}")
+
+
 def read_meta(path: str) -> dict:
   """The JSON metadata of a checkpoint file (reads only that member)."""
   try:
-    with zipfile.ZipFile(path) as z:
-      raw = z.read(META_KEY + ".npy")
-    meta = json.loads(np.load(io.BytesIO(raw)).tobytes().decode("utf-8"))
-  except FileNotFoundError:
-    raise CheckpointError(f"checkpoint {path} does not exist{_others(path)}") from None
+    with _open_zip(path) as z:
+      raw = _member_array(z, META_KEY + ".npy", path)
+    meta = json.loads(raw.tobytes().decode("utf-8"))
+  except CheckpointError:
+    raise
   except KeyError:
     raise CheckpointError(f"{path} has no {META_KEY} entry: not a ucag-jax checkpoint") from None
-  except (zipfile.BadZipFile, ValueError, EOFError, OSError, UnicodeDecodeError) as e:
-    raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(e).__name__}: {e}); "
-                          f"delete it and resume from an older one{_others(path)}") from None
-  if meta.get("format") != FORMAT:
-    raise CheckpointError(f"{path} is not a ucag-jax checkpoint (format {meta.get('format')!r})")
+  except _CORRUPT as e:
+    raise _corrupt(path, e) from None
+  if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+    raise CheckpointError(f"{path} is not a ucag-jax checkpoint (format "
+                          f"{meta.get('format') if isinstance(meta, dict) else None!r})")
   if int(meta.get("version", -1)) > VERSION:
     raise CheckpointError(f"{path} has checkpoint format version {meta['version']}; this code reads "
                           f"up to {VERSION}: update ucag-jax")
+  if not isinstance(meta.get("leaves"), dict) or not isinstance(meta.get("sections"), list):
+    raise CheckpointError(f"{path}: its {META_KEY} lacks the leaf table; it is corrupt{_others(path)}")
   return meta
 
 
 def _read_arrays(path: str, meta: dict) -> dict[str, np.ndarray]:
   out = {}
   try:
-    with np.load(path, allow_pickle=False) as z:
+    with _open_zip(path) as z:
       for name, info in meta["leaves"].items():
-        a = z[name]
+        a = _member_array(z, name + ".npy", path)
         if info["stored"] == "bfloat16":
           a = a.view(ml_dtypes.bfloat16)
         if list(a.shape) != list(info["shape"]):
           raise ValueError(f"{name} has shape {a.shape}, metadata says {tuple(info['shape'])}")
         out[name] = a
+  except CheckpointError:
+    raise
   except KeyError as e:
     raise CheckpointError(f"checkpoint {path} is missing leaf {e}; it is corrupt{_others(path)}") from None
-  except (zipfile.BadZipFile, ValueError, EOFError, OSError) as e:
-    raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(e).__name__}: {e}); "
-                          f"delete it and resume from an older one{_others(path)}") from None
+  except (_CORRUPT + (TypeError,)) as e:
+    raise _corrupt(path, e) from None
   return out
 
 
