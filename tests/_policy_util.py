@@ -68,7 +68,13 @@ def random_batch(seed: int = 0, nan_masked: bool = False) -> schema.Batch:
   f["anchor_px_mask"][0, 0, 0] = True
   f["domain"] = np.array([schema.domain_index(d) for d in DOMAINS], np.int32)
   f["sample_valid"] = np.ones(B, bool)
+  f["weight"] = np.array([1.0, 2.0, 1.0], np.float32)  # sample 1: a decision frame
+  f["target_px"] = rng.uniform(0, 1, f["target_px"].shape).astype(np.float32)
+  f["target_cam"] = rng.normal(0, 0.3, f["target_cam"].shape).astype(np.float32)
+  f["target_mask"] = np.array([[True, False], [True, False], [False, False]])
   if nan_masked:
+    f["target_px"] = np.where(f["target_mask"][..., None], f["target_px"], np.nan).astype(np.float32)
+    f["target_cam"] = np.where(f["target_mask"][..., None], f["target_cam"], np.nan).astype(np.float32)
     f["g"] = np.where(f["g_mask"], f["g"], np.nan).astype(np.float32)
     f["cmd"] = np.where(f["cmd_mask"], f["cmd"], np.nan).astype(np.float32)
     f["anchor_px"] = np.where(f["anchor_px_mask"][..., None], f["anchor_px"], np.nan).astype(np.float32)

@@ -11,6 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 
+#: The loader without the augmentations that move labels or change which frames are drawn.
+PLAIN = dict(view_aug_prob=0.0, shift_px=0, decision_prob=0.0, decision_weight=1.0)
+
 from ucag_jax import layout
 from ucag_jax.data import generate, loader, schema, store
 from ucag_jax.data import views as views_lib
@@ -33,7 +36,7 @@ def mixture(tmp_path_factory):
 @pytest.fixture(scope="module")
 def mixture_loader(mixture):
   root, _ = mixture
-  cfg = loader.LoaderConfig(batch_size=16, n_views=2, image_size=S, colour_jitter=0.0)
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=16, n_views=2, image_size=S, colour_jitter=0.0)
   return loader.Loader(str(root), cfg, seed=3)
 
 
@@ -105,7 +108,7 @@ def test_domain_masks(mixture_loader):
 
 def test_padded_steps_past_the_end_are_masked():
   ep = make_episode(T=12, K=2, S=16)
-  cfg = loader.LoaderConfig(batch_size=2, n_views=2, image_size=16, horizon=30, colour_jitter=0.0, min_length=4)
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=2, n_views=2, image_size=16, horizon=30, colour_jitter=0.0, min_length=4)
   ld = loader.Loader(loader.index_episodes([ep], cfg), cfg)
   b = ld.make_batch([(ep, 0), (ep, 11)], np.random.default_rng(0))
   # From t = 0: rows h-1 for h = 1..11 exist (frames 1..11); from t = 11 nothing does.
@@ -127,7 +130,7 @@ def test_exclusions_are_counted_and_named():
   failed = failed.replace(meta=dataclasses.replace(failed.meta, success=False))
   bad = make_episode(T=12, seed=3)
   bad = bad.replace(proprio=bad.proprio[:, :40])  # wrong shape
-  cfg = loader.LoaderConfig(batch_size=2, image_size=16, min_length=8)
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=2, image_size=16, min_length=8)
   index = loader.index_episodes([good, short, failed, bad], cfg)
   assert len(index.entries) == 1
   assert index.excluded == {"too_short": 1, "failed": 1, "unreadable": 1}
@@ -146,7 +149,7 @@ def test_corrupt_shard_is_skipped_and_counted(mixture, tmp_path):
   with open(victim, "r+b") as f:
     f.seek(100)
     f.write(b"\x00garbage" * 64)
-  cfg = loader.LoaderConfig(batch_size=4, image_size=S)
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=4, image_size=S)
   with pytest.warns(UserWarning):
     index = loader.index_store(str(copy), cfg)
   assert sum(n for r, n in index.excluded.items() if r.startswith("unreadable")) == 1
@@ -164,7 +167,7 @@ def test_view_augmentation_labels_land_on_the_gripper(mixture):
   """Re-sampled camera: the re-rendered image is that camera's, and p0/p1 project onto the gripper."""
   root, _ = mixture
   ep = _episode(root, "panda")
-  cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=64, colour_jitter=0.0, view_aug_prob=1.0,
+  cfg = loader.LoaderConfig(**{**PLAIN, "view_aug_prob": 1.0}, batch_size=8, n_views=2, image_size=64, colour_jitter=0.0,
                             view_aug_shift_m=0.03, view_aug_rot_rad=0.05)
   ld = loader.Loader(loader.index_episodes([ep], cfg), cfg, seed=0)
   rnd = views_lib.scene_renderer("panda", 64)
@@ -214,7 +217,8 @@ sys.path.insert(0, "tests")
 from _episodes import make_episode
 from ucag_jax.data import loader
 assert jax.device_count() == 4, jax.devices()
-cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=16, colour_jitter=0.0, min_length=4)
+PLAIN = dict(view_aug_prob=0.0, shift_px=0, decision_prob=0.0, decision_weight=1.0)
+cfg = loader.LoaderConfig(**PLAIN, batch_size=8, n_views=2, image_size=16, colour_jitter=0.0, min_length=4)
 ld = loader.Loader(loader.index_episodes([make_episode(T=12, K=2, S=16)], cfg), cfg, seed=1)
 host, dev = ld.batch(3), ld.device_batch(3)
 for f in dataclasses.fields(host):
@@ -247,7 +251,7 @@ def test_parallel_loader_gives_the_same_batches(mixture):
   """Worker processes build exactly ``Loader.batch(step)``, in order and out of order."""
   from ucag_jax.data import prefetch
   root, _ = mixture
-  cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=S)
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=8, n_views=2, image_size=S)
   ref = loader.Loader(str(root), cfg, seed=5)
   with prefetch.ParallelLoader(str(root), cfg, seed=5, workers=2, ahead=3) as par:
     assert par.n_episodes == ref.n_episodes and par.stats["workers"] == 2

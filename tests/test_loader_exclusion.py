@@ -11,6 +11,9 @@ from ucag_jax.data import loader, store
 
 from _episodes import make_episode
 
+#: The loader without the augmentations that move labels or change which frames are drawn.
+PLAIN = dict(view_aug_prob=0.0, shift_px=0, decision_prob=0.0, decision_weight=1.0)
+
 
 def _damage_proprio(root, shard):
   """Plant NaN in proprio at a valid frame and re-record the shard's size and hash (as if written so)."""
@@ -33,7 +36,7 @@ def test_invalid_content_is_excluded_named_counted_and_logged(tmp_path, caplog):
   store.write_shard(root, store.shard_name(0), [make_episode(T=12, seed=0)])
   store.write_shard(root, store.shard_name(1), [make_episode(T=12, seed=1)])
   _damage_proprio(root, store.shard_name(1))
-  cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=16, colour_jitter=0.0)
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=8, n_views=2, image_size=16, colour_jitter=0.0)
   ld = loader.Loader(str(root), cfg, seed=0)
   assert ld.n_episodes == 2  # the hash is right, so the shard passes the open-time checks
   with caplog.at_level(logging.WARNING, logger="ucag_jax.data.loader"):

@@ -46,18 +46,31 @@ def test_stage_loss_equals_numpy(stage):
   cmd_m = batch.cmd_mask & batch.slot_mask[:, None] & (batch.geo_valid & sv)[:, None, None]
   aux_m = np.broadcast_to((batch.anchor_px_mask & batch.view_mask[:, :, None, None])[..., None],
                           batch.anchor_px.shape)
-  geo = _np_masked_l1(out1["g_pred"], batch.g, geo_m)
+  w = np.where(sv, batch.weight, 0.0)
+
+  def wl1(pred, tgt, m):  # the per-sample weighted mean (decision frames weigh more)
+    ww = np.broadcast_to(w.reshape((-1,) + (1,) * (m.ndim - 1)), m.shape) * m
+    return float((np.abs(np.asarray(pred, np.float64) - tgt) * ww).sum() / max(1.0, ww.sum()))
+
+  geo = wl1(out1["g_pred"], batch.g, geo_m)
   aux = _np_masked_l1(out1["anchor_px_pred"], batch.anchor_px, aux_m)
+  gm = np.broadcast_to((batch.target_mask & batch.view_mask)[..., None], batch.target_px.shape[:2] + (5,))
+  tgt = np.concatenate([batch.target_px, batch.target_cam], -1)
+  ground = (_np_masked_l1(out1["ground_pred"][..., :2], tgt[..., :2], gm[..., :2])
+            + _np_masked_l1(out1["ground_pred"][..., 2:], tgt[..., 2:], gm[..., 2:]))
   if stage == 1:
-    want = geo + losses.DEFAULT_AUX_WEIGHT * aux
+    want = geo + losses.DEFAULT_AUX_WEIGHT * aux + losses.DEFAULT_GROUND_WEIGHT * ground
   elif stage == 2:
     cmd2 = U.jit_apply(2)(U.params(), pb)["cmd_pred"]
-    want = _np_masked_l1(cmd2, batch.cmd, cmd_m)
+    want = wl1(cmd2, batch.cmd, cmd_m)
   else:
-    want = geo + _np_masked_l1(out1["cmd_pred"], batch.cmd, cmd_m) + losses.DEFAULT_AUX_WEIGHT * aux
+    want = (geo + wl1(out1["cmd_pred"], batch.cmd, cmd_m) + losses.DEFAULT_AUX_WEIGHT * aux
+            + losses.DEFAULT_GROUND_WEIGHT * ground)
   np.testing.assert_allclose(float(loss), want, rtol=1e-5)
   np.testing.assert_allclose(float(metrics["loss"]), want, rtol=1e-5)
-  # Per-domain metrics recombine into the total: Σ_d value_d·count_d = value·count.
+  # Per-domain metrics recombine into the total: Σ_d value_d·count_d = value·count (unit weights;
+  # the per-domain metrics are unweighted means).
+  (_, metrics), _ = _grads(stage, batch.replace(weight=np.ones_like(batch.weight)))
   for term in {1: ("geo",), 2: ("cmd",), 3: ("geo", "cmd")}[stage]:
     tot = sum(float(metrics[f"{term}_domain/{d}"]) * float(metrics[f"count_{term}_domain/{d}"])
               for d in schema.DOMAINS)
@@ -72,7 +85,11 @@ def test_stage_loss_equals_numpy(stage):
     assert set(f"geo_block/{b}" for b in layout.MOTION_BLOCKS) <= set(metrics)
 
 
-@pytest.mark.parametrize("stage", [1, 2, 3])
+#: Conv-backbone params that only the motion head and the translator read (tokens, query MLP).
+_TOKEN_ONLY = ("fuse", "fuse_norm", "queries", "kp_tok", "kp_emb", "view_emb", "tok_norm")
+
+
+@pytest.mark.parametrize("stage", [0, 1, 2, 3])
 def test_gradients_only_on_trained_groups(stage):
   _, grads = _grads(stage, U.random_batch())
   for group, tree in grads.items():
@@ -85,6 +102,8 @@ def test_gradients_only_on_trained_groups(stage):
         assert not g.any(), f"stage {stage} must not train {name}"
       elif stage == 2 and name.startswith("action_head['pool']"):
         assert not g.any(), name  # stage 2 has no backbone: the pooled tokens are masked zeros
+      elif stage == 0 and any(name.startswith(f"backbone['{k}']") for k in _TOKEN_ONLY):
+        assert not g.any(), name  # grounding reads the view vectors, not the tokens or the query MLP
       else:
         assert g.any(), f"stage {stage} gives no gradient to {name}"
 
@@ -131,4 +150,4 @@ def test_translator_jit_equals_eager():
   eager = U.policy_apply_eager(cfg, 2)(U.params(), U.as_jax(batch))["cmd_pred"]
   np.testing.assert_allclose(eager, jitted, rtol=1e-5, atol=1e-5)
   with pytest.raises(ValueError, match="stage"):
-    losses.stage_loss(U.params(), U.as_jax(batch), cfg, 0)
+    losses.stage_loss(U.params(), U.as_jax(batch), cfg, 4)

@@ -111,6 +111,7 @@ def test_parse_overrides_from_command_line():
 def test_config_presets_and_errors():
   tiny, base = config_lib.get_config("tiny"), config_lib.get_config("base")
   assert (tiny.width, tiny.n_views, tiny.image_size, tiny.compute_dtype) == (128, 2, 64, "float32")
+  assert (tiny.backbone, tiny.use_proprio) == ("conv", False)  # the grounded default: no proprio shortcut
   assert (base.width, base.depth, base.n_heads, base.image_size, base.compute_dtype) == (256, 5, 4, 64, "bfloat16")
   assert config_lib.get_config("tiny", prior="analytic").prior == "analytic"
   with pytest.raises(ValueError, match="unknown policy config"):
@@ -121,24 +122,32 @@ def test_config_presets_and_errors():
     config_lib.get_config("tiny", prior="ik")
   with pytest.raises(ValueError, match="divisible"):
     config_lib.get_config("tiny", image_size=60)
+  with pytest.raises(ValueError, match="gn_groups"):
+    config_lib.get_config("tiny", conv_channels=(12, 32))
+  assert config_lib.get_config("tiny", conv_channels=[16, 32]).conv_channels == (16, 32)  # JSON lists
   hash(tiny)  # static argument for jit
 
 
 # ---- module and stage shapes (traced only) ------------------------------------------------------
 @pytest.mark.parametrize("overrides", [{}, {"prior": "analytic", "vlm_features": False},
-                                       {"use_proprio": False, "text_layers": 0, "pos_emb": "sincos"}])
+                                       {"use_proprio": True, "proprio_dropout": 0.5},
+                                       {"backbone": "vit"}, {"backbone": "vit", "use_proprio": True},
+                                       {"backbone": "vit", "text_layers": 0, "pos_emb": "sincos"}])
 def test_stage_output_shapes(overrides):
   cfg = U.tiny_cfg(**overrides)
   batch = U.random_batch()
   p = jax.eval_shape(lambda k: model.init_policy(k, cfg), jax.random.key(0))
   assert set(p) == set(model.GROUPS)
-  feats = jax.eval_shape(lambda p, b: backbone_lib.vit_apply(p["backbone"], cfg, backbone_lib.observation(b)),
-                         p, batch)
-  N = cfg.seq_len
+  bb = backbone_lib.get_backbone(cfg)
+  feats = jax.eval_shape(lambda p, b: bb.apply(p["backbone"], cfg, backbone_lib.observation(b)), p, batch)
+  N = cfg.seq_len if cfg.backbone == "vit" else cfg.n_views * (cfg.n_keypoints + 1) + 1
   assert feats.hidden.shape == (U.B, N, cfg.width) and feats.hidden_mask.shape == (U.B, N)
   assert feats.query_feats.shape == (U.B, 30, cfg.width) and feats.token_view.shape == (N,)
-  shapes = {"g_pred": (U.B, 30, 30), "cmd_pred": (U.B, 30, 80), "anchor_px_pred": (U.B, U.K, 2, 2, 2)}
-  runs = {1: ("g_pred", "anchor_px_pred"), 2: ("cmd_pred",), 3: ("g_pred", "cmd_pred", "anchor_px_pred")}
+  assert feats.view_feats.shape == (U.B, U.K, cfg.width)
+  shapes = {"g_pred": (U.B, 30, 30), "cmd_pred": (U.B, 30, 80), "anchor_px_pred": (U.B, U.K, 2, 2, 2),
+            "ground_pred": (U.B, U.K, 5)}
+  runs = {0: ("ground_pred",), 1: ("g_pred", "anchor_px_pred", "ground_pred"), 2: ("cmd_pred",),
+          3: ("g_pred", "cmd_pred", "anchor_px_pred", "ground_pred")}
   for stage, present in runs.items():
     out = jax.eval_shape(lambda p, b: model.policy_apply(p, b, cfg, stage=stage), p, batch)
     for name, shape in shapes.items():

@@ -25,6 +25,18 @@ The paper's four stages (§2.2), in order:
 4. **Windows** of H = 30 steps from t: steps past the episode's end (or
    invalid frames) are masked.
 
+Grounding targets: for an episode that names its object
+(``EpisodeMeta.named_objects``) and keeps its states, the named object's
+pixel and camera-frame position at t in every view (``Batch.target_*``).
+
+Decision frames: the first ``decision_frames`` frames of an episode are where
+only vision and language can say where to go (later the arm's own motion
+does); with probability ``decision_prob`` a sample's t is drawn among them,
+and their loss weight is ``decision_weight``. Random shifts
+(``shift_px``, DrQ-style: edge padding and a crop) move every view and its
+pixel labels; the 3-D labels stay (a shift of a few pixels is a small change
+of the principal point).
+
 ``Loader.batch(step)`` is a pure function of ``(seed, step)``: resuming
 training at step i sees exactly the batches an uninterrupted run would.
 ``Loader.device_batch(step)`` puts it on the devices with the batch axis
@@ -73,6 +85,8 @@ class LoaderConfig:
     view_aug_prob: probability that a simulated sample's view 0 is re-rendered
       from a re-sampled camera pose (labels recomputed).
     view_aug_shift_m, view_aug_rot_rad: per-axis bounds of that re-sampling.
+    shift_px: random-shift bound in pixels (0 = off).
+    decision_frames, decision_prob, decision_weight: see the module docstring.
     include_failed: keep episodes whose ``meta.success`` is False.
     cache_episodes: episodes kept in memory (least recently used evicted).
   """
@@ -86,9 +100,13 @@ class LoaderConfig:
   domain_weights: tuple[tuple[str, float], ...] = ()
   colour_jitter: float = 0.1
   paraphrase_prob: float = 0.5
-  view_aug_prob: float = 0.0
+  view_aug_prob: float = 0.25
   view_aug_shift_m: float = 0.03
   view_aug_rot_rad: float = 0.05
+  shift_px: int = 3
+  decision_frames: int = 10
+  decision_prob: float = 0.25
+  decision_weight: float = 2.0
   include_failed: bool = False
   cache_episodes: int = 4096
 
@@ -338,7 +356,11 @@ class Loader:
     for di in doms:
       d = self.domains[di]
       i = int(rng.choice(self._members[d], p=self._member_p[d]))
-      t = int(rng.integers(0, self.index.entries[i].length))
+      T = self.index.entries[i].length
+      if self.cfg.decision_prob > 0 and rng.uniform() < self.cfg.decision_prob:
+        t = int(rng.integers(0, max(1, min(T, self.cfg.decision_frames))))
+      else:
+        t = int(rng.integers(0, T))
       out.append((i, t))
     return out
 
@@ -470,6 +492,7 @@ class Loader:
     out["slot_mask"][b] = ep.command_mask
     out["domain"][b] = schema.domain_index(meta.domain)
     out["sample_valid"][b] = True
+    out["weight"][b] = cfg.decision_weight if t < cfg.decision_frames else 1.0
 
     # Commands: row h holds the target sent at t + h (it produces frame t + h + 1).
     cidx = np.arange(t, t + H)
@@ -495,6 +518,37 @@ class Loader:
       uv = np.stack([kp[0], 0.5 * (kp[4] + kp[8])])
       out["anchor_px"][b, 0, 0] = (uv / meta.image_size).astype(np.float32)
       out["anchor_px_mask"][b, 0, 0] = np.isfinite(uv).all(-1) & arm_valid[0] & fv[t]
+
+    # Grounding target: the named object's centre at t (needs the state and the scene).
+    named = tuple(getattr(meta, "named_objects", ()) or ())
+    if named and ep.qpos is not None:
+      scene = views_lib.scene_renderer(meta.embodiment, S).scene
+      if named[0] in scene.objects:
+        a = scene.static.object_qpos_adr[scene.objects.index(named[0])]
+        p_w = np.asarray(ep.qpos[t, a:a + 3], np.float64)
+        for k in range(n_v):
+          if not out["view_mask"][b, k]:
+            continue
+          uv, front = _project_px(T_wc[0, k], Ks[k], p_w[None])
+          T_cw = np.linalg.inv(T_wc[0, k])
+          uvn = uv[0] / meta.image_size
+          ok = bool(front[0]) and bool(((uvn >= 0) & (uvn <= 1)).all())
+          out["target_px"][b, k] = uvn if ok else 0.0
+          out["target_cam"][b, k] = T_cw[:3, :3] @ p_w + T_cw[:3, 3]
+          out["target_mask"][b, k] = ok and bool(fv[t])
+
+    # Random shift of every view; the pixel labels move with it.
+    if cfg.shift_px > 0:
+      m = cfg.shift_px
+      dx, dy = rng.integers(-m, m + 1, 2)
+      pad = np.pad(out["rgb"][b], ((0, 0), (m, m), (m, m), (0, 0)), mode="edge")
+      out["rgb"][b] = pad[:, m - dy:m - dy + S, m - dx:m - dx + S]
+      d_uv = np.array([dx, dy], np.float32) / S
+      for key, mkey in (("anchor_px", "anchor_px_mask"), ("target_px", "target_mask")):
+        uv = out[key][b] + d_uv
+        inside = ((uv >= 0) & (uv <= 1)).all(-1)
+        out[mkey][b] &= inside
+        out[key][b] = np.where(out[mkey][b][..., None], uv, 0.0)
 
     # Stage 4: the motion window (computed batched in make_batch).
     win["p0"][b], win["p1"][b] = ep.p0_world[idc], ep.p1_world[idc]

@@ -261,8 +261,15 @@ class Batch:
       of each arm in each view at t, divided by S (in [0, 1]); anchor_px_mask
       ``(B, K, 2, 2)`` bool (False behind the camera, outside the image, or
       without 3-D labels).
+    target_px: ``(B, K, 2)`` float32 pixel position (u, v) / S of the
+      instruction's named object (``EpisodeMeta.named_objects[0]``: its
+      centre) in each view at t; target_cam ``(B, K, 3)`` float32 its position
+      in that view's camera frame (m); target_mask ``(B, K)`` bool (False
+      without a named object or state, behind the camera or outside the image).
     domain: ``(B,)`` int32 index into :data:`DOMAINS`.
     sample_valid: ``(B,)`` bool (False for padding samples).
+    weight: ``(B,)`` float32 per-sample loss weight (decision frames weigh
+      more; 0 for padding).
   """
 
   rgb: np.ndarray
@@ -282,8 +289,12 @@ class Batch:
   slot_mask: np.ndarray
   anchor_px: np.ndarray
   anchor_px_mask: np.ndarray
+  target_px: np.ndarray
+  target_cam: np.ndarray
+  target_mask: np.ndarray
   domain: np.ndarray
   sample_valid: np.ndarray
+  weight: np.ndarray
 
 
 def batch_shapes(batch_size: int, n_views: int, image_size: int, horizon: int = layout.HORIZON,
@@ -300,8 +311,9 @@ def batch_shapes(batch_size: int, n_views: int, image_size: int, horizon: int = 
       "state": ((B, layout.COMMAND_DIM), f32), "T_base_cam": ((B, 4, 4), f32),
       "J": ((B, 2, 9, layout.COMMAND_DIM), f32), "geo_valid": ((B,), b1),
       "slot_mask": ((B, layout.COMMAND_DIM), b1), "anchor_px": ((B, K, 2, 2, 2), f32),
-      "anchor_px_mask": ((B, K, 2, 2), b1), "domain": ((B,), np.dtype(np.int32)),
-      "sample_valid": ((B,), b1),
+      "anchor_px_mask": ((B, K, 2, 2), b1), "target_px": ((B, K, 2), f32), "target_cam": ((B, K, 3), f32),
+      "target_mask": ((B, K), b1), "domain": ((B,), np.dtype(np.int32)), "sample_valid": ((B,), b1),
+      "weight": ((B,), f32),
   }
 
 

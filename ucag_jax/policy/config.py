@@ -30,8 +30,14 @@ class PolicyConfig:
 
   Attributes:
     name: the preset this came from.
-    backbone: key of the backbone implementation (``policy.backbone.BACKBONES``).
+    backbone: key of the backbone implementation (``policy.backbone.BACKBONES``):
+      ``"conv"`` (default) or ``"vit"``.
     width: backbone width d.
+    conv_channels: conv backbone: channels per stage (the first after a
+      stride-2 stem, each later one after a stride-2 conv).
+    n_keypoints: conv backbone: spatial-softmax keypoints per view.
+    gn_groups: conv backbone: GroupNorm groups (divides every stage's channels).
+    text_width: conv backbone: width of the byte n-gram instruction encoder.
     depth: main encoder layers.
     n_heads: backbone attention heads (divides ``width``).
     mlp_ratio: encoder MLP hidden width / width.
@@ -42,7 +48,11 @@ class PolicyConfig:
     n_views: K view slots.
     text_len: L instruction bytes (``schema.TEXT_BYTES``).
     horizon: H action queries / chunk length (``layout.HORIZON``).
-    use_proprio: add one proprio token (80 values + 80 mask bits) to the sequence.
+    use_proprio: feed proprioception (80 values + 80 mask bits) to the backbone,
+      hence the motion head (ViT: one token; conv: into the query MLP). Off by
+      default: the translator gets the state, the motion head must look.
+    proprio_dropout: with ``use_proprio``, the share of training samples whose
+      proprio is dropped (zero and masked).
     pos_emb: "learned" or "sincos" position embeddings (patches and bytes).
     dropout: residual dropout in the encoders when ``train`` with a key.
     motion_mult: motion head hidden width / width (paper: 2560 → 5120, so 2).
@@ -65,8 +75,12 @@ class PolicyConfig:
   """
 
   name: str = "tiny"
-  backbone: str = "vit"
+  backbone: str = "conv"
   width: int = 128
+  conv_channels: tuple = (16, 32)
+  n_keypoints: int = 32
+  gn_groups: int = 8
+  text_width: int = 64
   depth: int = 3
   n_heads: int = 4
   mlp_ratio: int = 4
@@ -76,7 +90,8 @@ class PolicyConfig:
   n_views: int = 2
   text_len: int = schema.TEXT_BYTES
   horizon: int = layout.HORIZON
-  use_proprio: bool = True
+  use_proprio: bool = False
+  proprio_dropout: float = 0.0
   pos_emb: str = "learned"
   dropout: float = 0.0
   motion_mult: int = 2
@@ -92,6 +107,9 @@ class PolicyConfig:
   attention: str = "einsum"
 
   def __post_init__(self):
+    # A list (e.g. read back from a checkpoint's JSON) becomes a tuple: the config stays hashable.
+    object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
+
     def need(ok, msg):
       if not ok:
         raise ValueError(f"PolicyConfig({self.name!r}): {msg}")
@@ -113,6 +131,14 @@ class PolicyConfig:
       need(int(getattr(self, f)) >= 1, f"{f} must be >= 1, got {getattr(self, f)}")
     need(self.text_layers >= 0, f"text_layers must be >= 0, got {self.text_layers}")
     need(0.0 <= self.dropout < 1.0, f"dropout must be in [0, 1), got {self.dropout}")
+    need(0.0 <= self.proprio_dropout <= 1.0, f"proprio_dropout must be in [0, 1], got {self.proprio_dropout}")
+    chans = tuple(self.conv_channels)
+    need(len(chans) >= 1 and all(int(c) >= 1 for c in chans), f"conv_channels must be positive, got {chans}")
+    need(all(int(c) % self.gn_groups == 0 for c in chans),
+         f"gn_groups {self.gn_groups} must divide every conv_channels entry {chans}")
+    need(self.image_size % (2 ** len(chans)) == 0,
+         f"image_size {self.image_size} must be divisible by 2**len(conv_channels) = {2 ** len(chans)}")
+    need(self.n_keypoints >= 1 and self.text_width >= 1, "n_keypoints and text_width must be >= 1")
     if self.pos_emb == "sincos":
       need(self.width % 4 == 0, f"sincos position embeddings need width divisible by 4, got {self.width}")
 
@@ -140,8 +166,8 @@ CONFIGS: dict[str, PolicyConfig] = {
     "tiny": PolicyConfig(name="tiny"),
     # GPU: 7.8 M parameters (15.5 MB as bfloat16, one shippable file), 64×64 views like the
     # default data, 8×8 patches, a 5-layer 256-wide ViT and a 192-wide translator; bf16 compute.
-    "base": PolicyConfig(name="base", width=256, depth=5, n_heads=4, text_layers=1, patch_size=8,
-                         image_size=64, n_views=2, action_width=192, action_heads=8, aux_heads=4,
+    "base": PolicyConfig(name="base", width=256, conv_channels=(64, 128), n_keypoints=64, text_width=128,
+                         depth=5, n_heads=4, text_layers=1, patch_size=8, image_size=64, n_views=2, action_width=192, action_heads=8, aux_heads=4,
                          compute_dtype="bfloat16"),
 }
 

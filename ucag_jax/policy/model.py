@@ -1,11 +1,15 @@
 """The UCAG-P policy: backbone → motion head → translator, per training stage (paper §3.3–3.4).
 
-Params are ``{"backbone", "motion_head", "aux_head", "action_head"}``; the
-trainer's backbone group is the first three, the action group the last.
+Params are ``{"backbone", "motion_head", "aux_head", "ground_head",
+"action_head"}``; the trainer's backbone group is the first four, the action
+group the last.
 
 Stages (``policy_apply(..., stage=s)``):
 
-1. backbone + motion head + aux pixel head: ``g_pred``, ``anchor_px_pred``.
+0. grounding pre-training: backbone + grounding head on reset-only renders
+   (:mod:`ucag_jax.data.grounding`): ``ground_pred``.
+1. backbone + motion head + aux pixel head + grounding head: ``g_pred``,
+   ``anchor_px_pred``, ``ground_pred``.
 2. translator alone on the batch's ground-truth ``g`` (masked by ``g_mask``),
    ``state``, ``T_base_cam``, ``J``; no images and no pooled features (the
    pooled tokens are zeros and masked): ``cmd_pred``.
@@ -34,15 +38,15 @@ from ucag_jax.policy import nn
 from ucag_jax.policy.config import PolicyConfig
 
 #: Top-level parameter groups.
-GROUPS = ("backbone", "motion_head", "aux_head", "action_head")
+GROUPS = ("backbone", "motion_head", "aux_head", "ground_head", "action_head")
 #: What the trainer's two learning rates apply to.
-BACKBONE_GROUP = ("backbone", "motion_head", "aux_head")
+BACKBONE_GROUP = ("backbone", "motion_head", "aux_head", "ground_head")
 ACTION_GROUP = ("action_head",)
-STAGES = (1, 2, 3)
+STAGES = (0, 1, 2, 3)
 
 
 def init_policy(key, cfg: PolicyConfig) -> dict:
-  """All parameters (float32): ``{"backbone", "motion_head", "aux_head", "action_head"}``.
+  """All parameters (float32): ``{"backbone", "motion_head", "aux_head", "ground_head", "action_head"}``.
 
   The three heads come from one random draw (``nn.materialize``), the
   backbone from its own ``init``; eager and jitted init give the same values.
@@ -51,7 +55,7 @@ def init_policy(key, cfg: PolicyConfig) -> dict:
   d = bb.width(cfg)
   kb, kh = jax.random.split(key)
   head_spec = {"motion_head": heads.motion_head_spec(cfg, d), "aux_head": backbone_lib.aux_head_spec(cfg, d),
-               "action_head": heads.action_head_spec(cfg, d)}
+               "ground_head": backbone_lib.ground_head_spec(cfg, d), "action_head": heads.action_head_spec(cfg, d)}
   return {"backbone": bb.init(kb, cfg), **nn.materialize(head_spec, kh)}
 
 
@@ -66,7 +70,8 @@ def policy_apply(params: dict, batch, cfg: PolicyConfig, *, stage: int, train: b
 
   Args:
     params: :func:`init_policy` params.
-    batch: a :class:`ucag_jax.data.schema.Batch` (numpy or jax leaves).
+    batch: a :class:`ucag_jax.data.schema.Batch` (numpy or jax leaves); stage 0
+      needs only the :class:`~ucag_jax.policy.backbone.Observation` fields.
     cfg: the config.
     stage: 1, 2 or 3 (module docstring).
     train: dropout on (with ``key``).
@@ -74,12 +79,17 @@ def policy_apply(params: dict, batch, cfg: PolicyConfig, *, stage: int, train: b
 
   Returns:
     ``{"g_pred": (B, H, 30) | None, "cmd_pred": (B, H, 80) | None,
-    "anchor_px_pred": (B, K, 2, 2, 2) | None}``, float32; None where the
-    stage does not run that part.
+    "anchor_px_pred": (B, K, 2, 2, 2) | None, "ground_pred": (B, K, 5) | None}``,
+    float32; None where the stage does not run that part.
   """
   _check_stage(stage)
   k_bb, k_act = (None, None) if key is None else jax.random.split(key)
-  out = {"g_pred": None, "cmd_pred": None, "anchor_px_pred": None}
+  out = {"g_pred": None, "cmd_pred": None, "anchor_px_pred": None, "ground_pred": None}
+  if stage == 0:
+    bb = backbone_lib.get_backbone(cfg)
+    feats = bb.apply(params["backbone"], cfg, backbone_lib.observation(batch), train=train, key=k_bb)
+    out["ground_pred"] = backbone_lib.ground_head_apply(params["ground_head"], cfg, feats)
+    return out
   geo = dict(state=batch.state, slot_mask=batch.slot_mask, T_base_cam=batch.T_base_cam, J=batch.J,
              geo_valid=batch.geo_valid)
   if stage == 2:
@@ -90,6 +100,7 @@ def policy_apply(params: dict, batch, cfg: PolicyConfig, *, stage: int, train: b
   feats = bb.apply(params["backbone"], cfg, backbone_lib.observation(batch), train=train, key=k_bb)
   out["g_pred"] = heads.motion_head_apply(params["motion_head"], cfg, feats.query_feats)
   out["anchor_px_pred"] = backbone_lib.aux_head_apply(params["aux_head"], cfg, feats)
+  out["ground_pred"] = backbone_lib.ground_head_apply(params["ground_head"], cfg, feats)
   if stage == 3:
     g_in = jax.lax.stop_gradient(out["g_pred"]) if cfg.stage3_stop_grad else out["g_pred"]
     out["cmd_pred"] = heads.action_head_apply(params["action_head"], cfg, g=g_in, g_mask=batch.g_mask,
@@ -178,17 +189,33 @@ def flops_per_sample(cfg: PolicyConfig) -> dict[str, int]:
   costs about 3× its forward (``"train_stage{s}"``).
 
   Returns:
-    ``{"backbone", "motion_head", "aux_head", "action_head_stage2",
-    "action_head_stage3", "forward_stage{1,2,3}", "train_stage{1,2,3}"}``.
+    ``{"backbone", "motion_head", "aux_head", "ground_head", "action_head_stage2",
+    "action_head_stage3", "forward_stage{0,1,2,3}", "train_stage{0,1,2,3}"}``.
   """
   d, H, K, P, L = cfg.width, cfg.horizon, cfg.n_views, cfg.patches_per_view, cfg.text_len
-  N = cfg.seq_len
   U, G = layout.COMMAND_DIM, layout.MOTION_DIM
   dm = cfg.mlp_ratio * d
-  bb = 2 * K * P * (cfg.patch_size ** 2 * 3) * d
-  bb += cfg.text_layers * _layer_flops(L, d, dm)
-  bb += 2 * 2 * U * d * int(cfg.use_proprio)
-  bb += cfg.depth * _layer_flops(N, d, dm)
+  if cfg.backbone == "conv":
+    N = K * cfg.n_keypoints + K + 1
+    ch, S = tuple(cfg.conv_channels), cfg.image_size
+    side = S // 2
+    bb = 2 * side * side * 9 * 3 * ch[0]  # stem
+    for i, c in enumerate(ch):
+      if i > 0:
+        side //= 2
+        bb += 2 * side * side * 9 * ch[i - 1] * c
+      bb += 2 * 2 * side * side * 9 * c * c  # residual block: two 3x3 convs
+    bb += 2 * side * side * ch[-1] * cfg.n_keypoints
+    bb = K * bb + 2 * (2 * cfg.n_keypoints + ch[-1]) * d * K
+    bb += 2 * 2 * L * 3 * cfg.text_width * cfg.text_width
+    d_fuse = K * d + d + 2 * U * int(cfg.use_proprio)
+    bb += 2 * d_fuse * 2 * d + 2 * 2 * d * d
+  else:
+    N = cfg.seq_len
+    bb = 2 * K * P * (cfg.patch_size ** 2 * 3) * d
+    bb += cfg.text_layers * _layer_flops(L, d, dm)
+    bb += 2 * 2 * U * d * int(cfg.use_proprio)
+    bb += cfg.depth * _layer_flops(N, d, dm)
   dh = cfg.motion_mult * d
   motion = H * (2 * d * dh + 2 * (2 * 2 * dh * dh) + 2 * dh * G)
   # Aux head: keys/values once over all N tokens, 4 queries per view.
@@ -202,11 +229,13 @@ def flops_per_sample(cfg: PolicyConfig) -> dict[str, int]:
     act += 2 * H * U * da  # prior projection
     act += H * (2 * 14 * 14 * U + 14 ** 3 // 3 * 2 + 2 * 2 * 14 * 14 + 2 * 14 * U)  # A Aᵀ, Cholesky, solves, Aᵀy
   pool = (_attn_flops(cfg.n_pool_queries, N, d, d) + 2 * cfg.n_pool_queries * d * da) if cfg.vlm_features else 0
-  out = {"backbone": bb, "motion_head": motion, "aux_head": aux, "action_head_stage2": act,
+  ground = K * (2 * d * 2 * d + 2 * 2 * d * 5)
+  out = {"backbone": bb, "motion_head": motion, "aux_head": aux, "ground_head": ground, "action_head_stage2": act,
          "action_head_stage3": act + pool}
-  out["forward_stage1"] = bb + motion + aux
+  out["forward_stage0"] = bb + ground
+  out["forward_stage1"] = bb + motion + aux + ground
   out["forward_stage2"] = act
-  out["forward_stage3"] = bb + motion + aux + act + pool
+  out["forward_stage3"] = bb + motion + aux + ground + act + pool
   for s in STAGES:
     out[f"train_stage{s}"] = 3 * out[f"forward_stage{s}"]
   return {k: int(v) for k, v in out.items()}

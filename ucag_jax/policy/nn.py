@@ -403,3 +403,73 @@ def position_apply(p: dict, n: int, d: int, dtype=None, grid2d: bool = False) ->
     return _cast(p["table"], dtype)
   e = sincos_2d(int(round(math.sqrt(n))), d) if grid2d else sincos_1d(n, d)
   return _cast(jnp.asarray(e), dtype)
+
+
+# ---- convolutions (NHWC) ----------------------------------------------------------
+def conv_spec(c_in: int, c_out: int, k: int = 3, *, bias: bool = True, scale: float = 1.0) -> dict:
+  """2-D convolution ``w (k, k, c_in, c_out)`` (He-style std ``scale·sqrt(2 / (k²·c_in))``), ``b (c_out,)``."""
+  p = {"w": Init((k, k, c_in, c_out), std=scale * math.sqrt(2.0 / (k * k * c_in)))}
+  if bias:
+    p["b"] = Init((c_out,))
+  return p
+
+
+def conv_apply(p: dict, x_BxHxWxC: jax.Array, *, stride: int = 1, dtype=None) -> jax.Array:
+  """``(B, H, W, C_in) -> (B, H/stride, W/stride, C_out)``, SAME padding."""
+  dtype = x_BxHxWxC.dtype if dtype is None else dtype
+  y = jax.lax.conv_general_dilated(x_BxHxWxC.astype(dtype), p["w"].astype(dtype), (stride, stride), "SAME",
+                                   dimension_numbers=("NHWC", "HWIO", "NHWC"))
+  if "b" in p:
+    y = y + p["b"].astype(dtype)
+  return y
+
+
+def groupnorm_spec(c: int) -> dict:
+  """GroupNorm params: ``scale (c,)`` ones, ``bias (c,)`` zeros (the group count is an argument)."""
+  return {"scale": Init((c,), value=1.0), "bias": Init((c,))}
+
+
+def groupnorm_apply(p: dict, x_BxHxWxC: jax.Array, groups: int, eps: float = 1e-5) -> jax.Array:
+  """GroupNorm over ``(H, W, C/groups)`` per sample and group; float32 statistics, x's dtype out."""
+  B, H, W, C = x_BxHxWxC.shape
+  if C % groups:
+    raise ValueError(f"groupnorm: {C} channels are not divisible into {groups} groups")
+  x = x_BxHxWxC.astype(jnp.float32).reshape(B, H, W, groups, C // groups)
+  mu = x.mean((1, 2, 4), keepdims=True)
+  var = jnp.square(x - mu).mean((1, 2, 4), keepdims=True)
+  y = ((x - mu) * jax.lax.rsqrt(var + eps)).reshape(B, H, W, C) * p["scale"] + p["bias"]
+  return y.astype(x_BxHxWxC.dtype)
+
+
+def spatial_softmax(feat_BxHxWxC: jax.Array, log_temp_C: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """Expected image position of each channel's softmax over pixels (Levine et al. 2016).
+
+  Args:
+    feat_BxHxWxC: feature maps.
+    log_temp_C: ``(C,)`` log inverse temperatures (learned).
+
+  Returns:
+    ``xy_BxCx2`` in [-1, 1] (x right, y down; pixel centres), float32, and the
+    attention maps ``(B, H, W, C)``.
+  """
+  B, H, W, C = feat_BxHxWxC.shape
+  logits = feat_BxHxWxC.astype(jnp.float32) * jnp.exp(log_temp_C.astype(jnp.float32))
+  att = jax.nn.softmax(logits.reshape(B, H * W, C), axis=1).reshape(B, H, W, C)
+  xs = (jnp.arange(W, dtype=jnp.float32) + 0.5) / W * 2.0 - 1.0
+  ys = (jnp.arange(H, dtype=jnp.float32) + 0.5) / H * 2.0 - 1.0
+  ex = jnp.einsum("bhwc,w->bc", att, xs)
+  ey = jnp.einsum("bhwc,h->bc", att, ys)
+  return jnp.stack([ex, ey], -1), att
+
+
+def conv1d_same(x_BxLxD: jax.Array, p: dict, width: int, dtype=None) -> jax.Array:
+  """1-D convolution over the sequence axis (zero padded, SAME): ``(B, L, D) -> (B, L, D_out)``.
+
+  ``p`` is a :func:`dense_spec` of ``(width·D, D_out)``: the ``width`` shifted
+  copies are concatenated and projected (cheap for small widths).
+  """
+  B, L, D = x_BxLxD.shape
+  lo = (width - 1) // 2
+  xp = jnp.pad(x_BxLxD, ((0, 0), (lo, width - 1 - lo), (0, 0)))
+  stacked = jnp.concatenate([xp[:, i:i + L] for i in range(width)], axis=-1)
+  return dense_apply(p, stacked, dtype)

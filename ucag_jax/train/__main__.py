@@ -15,7 +15,8 @@ import sys
 
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(prog="python -m ucag_jax.train", description=__doc__.split("\n\n")[1])
-  ap.add_argument("--stage", type=int, default=1, choices=(1, 2, 3), help="stage to train (default 1)")
+  ap.add_argument("--stage", type=int, default=1, choices=(0, 1, 2, 3),
+                  help="stage to train (default 1; 0 = grounding pre-training on reset-only renders)")
   ap.add_argument("--config", default="tiny", help="policy preset: tiny (CPU) or base (GPU)")
   ap.add_argument("--fresh", action="store_true", help="retrain this stage (moves its old run to <dir>.prev)")
   ap.add_argument("--no-progress", action="store_true", help="no progress bar")

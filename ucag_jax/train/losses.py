@@ -1,16 +1,22 @@
 """The paper's masked objectives (§3.5) and the loss of each training stage (§3.4).
 
-``L_geo = Σ m^g |ĝ - g| / max(1, Σ m^g)``, ``L_cmd`` the same over commands,
-``L = L_geo + λ_cmd L_cmd``. Masks used here (all per element):
+``L_geo = Σ w m^g |ĝ - g| / max(1, Σ w m^g)``, ``L_cmd`` the same over
+commands, ``L = L_geo + λ_cmd L_cmd``; ``w`` is the batch's per-sample
+``weight`` (1 for an ordinary frame, more for the decision frames at an
+episode's start; the paper's equations are the case w = 1). Masks used here
+(all per element):
 
 * geometry: ``g_mask ∧ sample_valid``;
 * commands: ``cmd_mask ∧ slot_mask ∧ geo_valid ∧ sample_valid`` — a human
   sample's ``cmd_mask`` is all False, so it supervises motion only (and
   without ``T``/``J`` no command can be learned anyway);
-* aux pixels: ``anchor_px_mask ∧ view_mask ∧ sample_valid``, both of u and v.
+* aux pixels: ``anchor_px_mask ∧ view_mask ∧ sample_valid``, both of u and v;
+* grounding: ``target_mask ∧ view_mask ∧ sample_valid``: (u, v) and the
+  camera-frame xyz of the named object, ``L_ground = L1(uv) + L1(xyz)``.
 
-Stage 1: ``L_geo + aux_weight·L_aux``; stage 2: ``L_cmd``; stage 3:
-``L_geo + λ_cmd L_cmd + aux_weight·L_aux``. Parameters a stage does not
+Stage 0: ``L_ground``; stage 1: ``L_geo + aux_weight·L_aux +
+ground_weight·L_ground``; stage 2: ``L_cmd``; stage 3: ``L_geo + λ_cmd L_cmd
++ aux_weight·L_aux + ground_weight·L_ground``. Parameters a stage does not
 train (:data:`STAGE_TRAINS`) sit behind ``stop_gradient``, so their gradient
 is exactly zero.
 
@@ -32,28 +38,36 @@ from ucag_jax.policy.config import PolicyConfig
 
 #: Parameter groups each stage trains (the rest get exactly zero gradient).
 STAGE_TRAINS = {
-    1: ("backbone", "motion_head", "aux_head"),
+    0: ("backbone", "ground_head"),
+    1: ("backbone", "motion_head", "aux_head", "ground_head"),
     2: ("action_head",),
-    3: ("backbone", "motion_head", "aux_head", "action_head"),
+    3: ("backbone", "motion_head", "aux_head", "ground_head", "action_head"),
 }
 DEFAULT_AUX_WEIGHT = 0.1
+DEFAULT_GROUND_WEIGHT = 0.5
 
 
-def masked_l1(pred: jax.Array, target: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
-  """``Σ |pred - target| · mask / max(1, Σ mask)`` (the paper's L_geo / L_cmd).
+def masked_l1(pred: jax.Array, target: jax.Array, mask: jax.Array,
+              weight: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+  """``Σ w |pred - target| · mask / max(1, Σ w mask)`` (the paper's L_geo / L_cmd at w = 1).
 
   Args:
     pred, target: same shape ``(*)``; mask: bool broadcastable to it.
+    weight: optional per-sample ``(B,)`` weights ≥ 0 over the leading axis.
 
   Returns:
-    ``(value, count)`` float32 scalars; count = Σ mask.
+    ``(value, count)`` float32 scalars; count = Σ mask (unweighted).
   """
   mask = jnp.broadcast_to(jnp.asarray(mask, bool), jnp.shape(pred))
   # where, not multiply: a masked target may hold anything (even NaN) and must
   # contribute neither value nor gradient.
   err = jnp.where(mask, jnp.abs(pred.astype(jnp.float32) - jnp.asarray(target, jnp.float32)), 0.0)
   count = mask.sum(dtype=jnp.float32)
-  return err.sum() / jnp.maximum(1.0, count), count
+  if weight is None:
+    return err.sum() / jnp.maximum(1.0, count), count
+  w = jnp.asarray(weight, jnp.float32).reshape((-1,) + (1,) * (err.ndim - 1))
+  w = jnp.where(mask, w, 0.0)
+  return (err * w).sum() / jnp.maximum(1.0, w.sum()), count
 
 
 def _per_group(prefix, pred, target, mask, metrics, domain_B, slices: dict):
@@ -65,27 +79,44 @@ def _per_group(prefix, pred, target, mask, metrics, domain_B, slices: dict):
 
 
 def loss_masks(batch) -> dict[str, jax.Array]:
-  """The effective per-element masks: ``geo (B, H, 30)``, ``cmd (B, H, 80)``, ``aux (B, K, 2, 2, 2)``."""
+  """The effective per-element masks: ``geo (B, H, 30)``, ``cmd (B, H, 80)``, ``aux (B, K, 2, 2, 2)``,
+  ``ground (B, K, 5)``."""
   sv = jnp.asarray(batch.sample_valid, bool)
+  ground = jnp.asarray(batch.target_mask, bool) & jnp.asarray(batch.view_mask, bool) & sv[:, None]
   geo = jnp.asarray(batch.g_mask, bool) & sv[:, None, None]
   cmd = (jnp.asarray(batch.cmd_mask, bool) & jnp.asarray(batch.slot_mask, bool)[:, None, :]
          & (jnp.asarray(batch.geo_valid, bool) & sv)[:, None, None])
   aux = (jnp.asarray(batch.anchor_px_mask, bool) & jnp.asarray(batch.view_mask, bool)[:, :, None, None]
          & sv[:, None, None, None])
-  return {"geo": geo, "cmd": cmd, "aux": jnp.broadcast_to(aux[..., None], aux.shape + (2,))}
+  return {"geo": geo, "cmd": cmd, "aux": jnp.broadcast_to(aux[..., None], aux.shape + (2,)),
+          "ground": jnp.broadcast_to(ground[..., None], ground.shape + (5,))}
+
+
+def ground_loss(ground_pred_BxKx5: jax.Array, batch, mask_BxKx5: jax.Array) -> tuple[jax.Array, dict]:
+  """``L1(uv) + L1(xyz)`` of the named object (masked means) and metrics ``ground_px``,
+  ``ground_xyz``, ``count_ground``, ``ground_err_m`` (mean Euclidean error in view 0, m)."""
+  tgt = jnp.concatenate([jnp.asarray(batch.target_px, jnp.float32), jnp.asarray(batch.target_cam, jnp.float32)], -1)
+  px, count = masked_l1(ground_pred_BxKx5[..., :2], tgt[..., :2], mask_BxKx5[..., :2])
+  xyz, _ = masked_l1(ground_pred_BxKx5[..., 2:], tgt[..., 2:], mask_BxKx5[..., 2:])
+  m0 = mask_BxKx5[:, 0, 0]
+  d0 = jnp.sqrt(jnp.sum(jnp.square(jnp.where(m0[:, None], ground_pred_BxKx5[:, 0, 2:] - tgt[:, 0, 2:], 0.0)), -1))
+  err_m = jnp.sum(jnp.where(m0, d0, 0.0)) / jnp.maximum(1.0, m0.sum())
+  return px + xyz, {"ground_px": px, "ground_xyz": xyz, "count_ground": count / 2.0, "ground_err_m": err_m}
 
 
 def stage_loss(params: dict, batch, cfg: PolicyConfig, stage: int, lambda_cmd: float = 1.0,
-               aux_weight: float = DEFAULT_AUX_WEIGHT, key=None) -> tuple[jax.Array, dict]:
+               aux_weight: float = DEFAULT_AUX_WEIGHT, ground_weight: float = DEFAULT_GROUND_WEIGHT,
+               key=None) -> tuple[jax.Array, dict]:
   """The stage's objective, for ``jax.value_and_grad(stage_loss, has_aux=True)``.
 
   Args:
     params: :func:`ucag_jax.policy.init_policy` params.
     batch: a :class:`ucag_jax.data.schema.Batch`.
     cfg: the policy config.
-    stage: 1, 2 or 3.
+    stage: 0, 1, 2 or 3 (0: a :class:`ucag_jax.data.grounding.GroundBatch` is enough).
     lambda_cmd: λ_cmd (stage 3).
     aux_weight: weight of the aux pixel loss (stages 1 and 3; 0 disables).
+    ground_weight: weight of the grounding loss in stages 1 and 3 (stage 0: 1).
     key: PRNG key; given, the policy runs in train mode (dropout).
 
   Returns:
@@ -96,21 +127,30 @@ def stage_loss(params: dict, batch, cfg: PolicyConfig, stage: int, lambda_cmd: f
   trained = STAGE_TRAINS[stage]
   params = {k: (v if k in trained else jax.lax.stop_gradient(v)) for k, v in params.items()}
   out = model_lib.policy_apply(params, batch, cfg, stage=stage, train=key is not None, key=key)
+  metrics = {}
+  if stage == 0:
+    sv = jnp.asarray(batch.sample_valid, bool)
+    m = jnp.asarray(batch.target_mask, bool) & jnp.asarray(batch.view_mask, bool) & sv[:, None]
+    loss, metrics = ground_loss(out["ground_pred"], batch, jnp.broadcast_to(m[..., None], m.shape + (5,)))
+    metrics["loss"] = loss
+    return loss, metrics
   masks = loss_masks(batch)
   domain_B = jnp.asarray(batch.domain, jnp.int32)
-  metrics = {}
+  w_B = jnp.where(jnp.asarray(batch.sample_valid, bool), jnp.asarray(batch.weight, jnp.float32), 0.0)
   loss = jnp.zeros((), jnp.float32)
   if stage in (1, 3):
     g = jnp.asarray(batch.g, jnp.float32)
-    geo, metrics["count_geo"] = masked_l1(out["g_pred"], g, masks["geo"])
+    geo, metrics["count_geo"] = masked_l1(out["g_pred"], g, masks["geo"], w_B)
     metrics["geo"] = geo
     _per_group("geo", out["g_pred"], g, masks["geo"], metrics, domain_B, dict(layout.MOTION_BLOCKS))
     aux, metrics["count_aux"] = masked_l1(out["anchor_px_pred"], batch.anchor_px, masks["aux"])
     metrics["aux"] = aux
-    loss = loss + geo + aux_weight * aux
+    ground, gm = ground_loss(out["ground_pred"], batch, masks["ground"])
+    metrics.update(ground=ground, **gm)
+    loss = loss + geo + aux_weight * aux + ground_weight * ground
   if stage in (2, 3):
     u = jnp.asarray(batch.cmd, jnp.float32)
-    cmd, metrics["count_cmd"] = masked_l1(out["cmd_pred"], u, masks["cmd"])
+    cmd, metrics["count_cmd"] = masked_l1(out["cmd_pred"], u, masks["cmd"], w_B)
     metrics["cmd"] = cmd
     _per_group("cmd", out["cmd_pred"], u, masks["cmd"], metrics, domain_B, dict(layout.CMD_BLOCKS))
     loss = loss + (lambda_cmd if stage == 3 else 1.0) * cmd

@@ -1,12 +1,21 @@
-"""The three-stage recipe (paper §3.4, Appendix A.1) as runnable stages.
+"""The recipe (paper §3.4, Appendix A.1, plus our grounding stage 0) as runnable stages.
 
 =====  ==========================================  ==========================================
 stage  trains (``losses.STAGE_TRAINS``)             starts from
 =====  ==========================================  ==========================================
-1      backbone, motion head, aux head             fresh ``init_policy``
+0      backbone, grounding head, on reset-only      fresh ``init_policy``
+       renders (:mod:`ucag_jax.data.grounding`)
+1      backbone, motion, aux and grounding heads    stage 0's checkpoint (fresh init with
+                                                    ``grounding=False``)
 2      action head (translator, ground-truth g)    stage 1's checkpoint
-3      all four jointly (translator on predicted)  stage 2's checkpoint
+3      all jointly (translator on predicted g)     stage 2's checkpoint
 =====  ==========================================  ==========================================
+
+Stage 0 renders ``ground_layouts`` fresh layouts of every demonstration task
+of each of ``ground_embodiments`` (reset only, no physics rollout; cached
+under ``runs/grounding/``) and trains image + instruction → the named
+object's pixel and camera-frame position: perception gets thousands of
+layouts, which the demonstrations alone cannot give it on a CPU.
 
 Each stage writes to ``<run_root>/stage<N>/`` (default ``runs/train/stage<N>/``):
 checkpoints ``step_*.npz``, ``log.csv``, TensorBoard events and ``loss.png``.
@@ -39,7 +48,7 @@ from ucag_jax.train import checkpoint as ckpt_lib
 from ucag_jax.train import loop
 from ucag_jax.train import optim
 
-STAGES = (1, 2, 3)
+STAGES = (0, 1, 2, 3)
 DEFAULT_DATA_ROOT = "runs/data/default"  # = ucag_jax.data.generate.DEFAULT_ROOT
 
 
@@ -55,6 +64,8 @@ class StageDefaults:
 
 #: ``{(stage, preset): StageDefaults}``. tiny: minutes on 2 CPU cores; base: one GPU.
 DEFAULTS = {
+    (0, "tiny"): StageDefaults(steps=1000, lr_backbone=2e-3, lr_action=1e-3, batch_size=32),
+    (0, "base"): StageDefaults(steps=10_000, lr_backbone=1e-3, lr_action=5e-4, batch_size=256),
     (1, "tiny"): StageDefaults(steps=500, lr_backbone=3e-4, lr_action=1e-3, batch_size=16),
     (2, "tiny"): StageDefaults(steps=300, lr_backbone=3e-4, lr_action=1e-3, batch_size=32),
     (3, "tiny"): StageDefaults(steps=300, lr_backbone=1e-4, lr_action=3e-4, batch_size=16),
@@ -79,7 +90,11 @@ class TrainConfig:
     config: policy preset (``"tiny"`` / ``"base"``).
     steps, lr_backbone, lr_action, warmup_steps, batch_size: see :data:`DEFAULTS`.
     weight_decay, end_lr, clip: optimiser (paper: end 5e-7, clip 1.0).
-    lambda_cmd, aux_weight: loss weights (``losses.stage_loss``).
+    lambda_cmd, aux_weight, ground_weight: loss weights (``losses.stage_loss``).
+    grounding: stage 1 starts from stage 0 (grounding pre-training); False:
+      from a fresh init (the ablation).
+    ground_embodiments, ground_layouts: stage 0's renders: embodiments, and
+      fresh layouts per task of each.
     seed: data order and init.
     log_every, ckpt_every, keep: logging / checkpointing (``loop.FitConfig``).
     data_workers: loader processes building batches ahead
@@ -105,6 +120,10 @@ class TrainConfig:
   clip: float = 1.0
   lambda_cmd: float = 1.0
   aux_weight: float = 0.1
+  ground_weight: float = 0.5
+  grounding: bool = True
+  ground_embodiments: tuple = ("panda", "aloha", "gr1")
+  ground_layouts: int = 600
   seed: int = 0
   log_every: int = 10
   ckpt_every: int = 200
@@ -201,8 +220,8 @@ def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
 
 #: Fields that must match to resume an unfinished run (the rest may change).
 _RESUME_KEYS = ("stage", "config", "steps", "lr_backbone", "lr_action", "warmup_steps", "batch_size",
-                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "seed", "policy", "data",
-                "data_root")
+                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "ground_weight", "grounding",
+                "ground_embodiments", "ground_layouts", "seed", "policy", "data", "data_root")
 
 
 def _say(msg: str) -> None:
@@ -279,7 +298,7 @@ def _loss_fn(cfg: TrainConfig, pcfg):
 
   def loss_fn(params, batch, key):
     return losses.stage_loss(params, batch, pcfg, c.stage, lambda_cmd=c.lambda_cmd,
-                             aux_weight=c.aux_weight, key=key)
+                             aux_weight=c.aux_weight, ground_weight=c.ground_weight, key=key)
 
   return loss_fn
 
@@ -288,7 +307,7 @@ def _initial_params(cfg: TrainConfig, pcfg):
   """Fresh params (stage 1) or stage N−1's, training it first if needed; ``cfg`` unresolved."""
   from ucag_jax.policy import model as model_lib  # noqa: PLC0415
   params = model_lib.init_policy(jax.random.PRNGKey(cfg.seed), pcfg)
-  if cfg.stage == 1:
+  if cfg.stage == 0 or (cfg.stage == 1 and not cfg.grounding):
     return params, None
   prev = cfg.for_stage(cfg.stage - 1)  # the user's overrides, stage N−1's own defaults
   path = finished(prev)
@@ -350,13 +369,17 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
     parent = ckpt_lib.read_meta(partial).get("config", {}).get("parent")
   else:
     params, parent = _initial_params(cfg, pcfg)
-  root = ensure_data(c)
   from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
   from ucag_jax.train import losses  # noqa: PLC0415
-  if c.data_workers > 0:
+  if c.stage == 0:
+    root = "reset-only renders"
+    loader = grounding_loader(c, pcfg)
+  elif c.data_workers > 0:
+    root = ensure_data(c)
     from ucag_jax.data import prefetch  # noqa: PLC0415
     loader = prefetch.ParallelLoader(root, c.loader_config(), seed=c.seed, workers=c.data_workers)
   else:
+    root = ensure_data(c)
     loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed)
   groups = losses.STAGE_TRAINS[c.stage]
   ocfg = c.optim_config()
@@ -366,7 +389,8 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   n_dev = jax.device_count()
   _say(f"stage {c.stage} ({c.config}): trains {', '.join(groups)} for {c.steps} steps, batch "
        f"{c.batch_size} over {n_dev} device(s), lr backbone {c.lr_backbone:g} / action {c.lr_action:g}, "
-       f"warmup {c.warmup_steps}; {loader.n_episodes} episodes from {root}")
+       f"warmup {c.warmup_steps}; "
+       + (f"{loader.n_samples} grounding renders" if c.stage == 0 else f"{loader.n_episodes} episodes from {root}"))
   config = {"train": dataclasses.asdict(c), "policy": dataclasses.asdict(pcfg), "parent": parent}
   try:
     res = loop.fit(_loss_fn(c, pcfg), params, ocfg.create(params, groups), loader, fcfg,
@@ -385,6 +409,19 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
        f"{res.skipped_total} skipped updates); log {os.path.join(run_dir, 'log.csv')}"
        + (f"; plot {plot}" if plot else "") + f"; `tensorboard --logdir {c.run_root}`")
   return res.checkpoint
+
+
+def grounding_loader(c: TrainConfig, pcfg):
+  """Stage 0's :class:`ucag_jax.data.grounding.GroundLoader` (renders, or loads the cached sets)."""
+  from ucag_jax.data import grounding  # noqa: PLC0415
+  sets = []
+  for emb in c.ground_embodiments:
+    _say(f"stage 0: {c.ground_layouts} reset-only layouts per task of {emb} (cached under {grounding.CACHE_DIR})")
+    sets.append(grounding.render_set(emb, int(c.ground_layouts), image_size=pcfg.image_size))
+  d = dict(c.data)
+  return grounding.GroundLoader(sets, c.batch_size, n_views=pcfg.n_views, seed=c.seed,
+                                colour_jitter=float(d.get("colour_jitter", 0.1)),
+                                shift_px=int(d.get("shift_px", 3)), text_len=pcfg.text_len)
 
 
 def plot_loss(run_dir: str) -> Optional[str]:
