@@ -18,7 +18,9 @@ shape (:data:`~ucag_jax.data.schema.EPISODE_SHAPES`; bools as HDF5 bool enums,
 ``base_valid`` / ``J_valid`` as scalar datasets). Images (``rgb``,
 ``depth_m``) are chunked one frame per chunk, so a frame range reads only its
 own chunks; they and every other array of at least 1 kB are gzip-compressed
-(level 4, byte shuffle). The episode's :class:`~ucag_jax.data.schema.EpisodeMeta`
+(level 4, byte shuffle); every non-scalar array carries HDF5's Fletcher-32
+checksum per chunk, so a damaged byte fails its read (shards written before
+this carry none and still read). The episode's :class:`~ucag_jax.data.schema.EpisodeMeta`
 is the group attribute ``meta``, a JSON object with the dataclass's fields.
 
 ``index.json`` is::
@@ -47,7 +49,10 @@ Reading: :func:`open_dataset` checks every shard the index lists (the file
 exists, its size and SHA-256 match, it opens, its episodes match the index,
 and with ``check="full"`` every episode validates). A shard that fails is
 skipped, named in a ``warnings.warn`` and in :attr:`Dataset.report` with the
-reason; readers never crash on a corrupt shard. :meth:`Dataset.read` returns
+reason; readers never crash on a corrupt shard. So is an index entry that is
+malformed (a field missing, e.g. ``sha256``) or unsafe: a shard ``file`` must
+be a plain ``*.h5`` name inside the root (never ``../outside.h5``), and an
+entry lists only episodes whose ``shard`` is that file. :meth:`Dataset.read` returns
 a validated :class:`Episode`, optionally for a frame range only.
 """
 
@@ -74,6 +79,7 @@ FORMAT_VERSION = 1
 INDEX_FILE = "index.json"
 _LOCK_FILE = ".index.lock"
 _SHARD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*\.h5$")
+_EPISODE_KEY = re.compile(r"^[0-9]+$")
 _IMAGE_FIELDS = ("rgb", "depth_m")
 _COMPRESS_MIN_BYTES = 1024
 _CHECKS = ("size", "hash", "full")
@@ -155,13 +161,36 @@ class ShardInfo:
 
   @classmethod
   def from_json(cls, d: dict) -> "ShardInfo":
+    """Parse and check one ``shards`` entry of the index.
+
+    Raises :class:`StoreError` naming the entry when a field is missing or of
+    the wrong type, when ``file`` is not a plain ``*.h5`` name inside the root
+    (``../outside.h5``, ``/abs/x.h5``, ``sub/x.h5``), or when an episode is
+    listed under a shard other than its own ``shard`` or has a key that is
+    not a plain group name.
+    """
+    name = d.get("file", "?") if isinstance(d, dict) else repr(d)
     try:
+      file = d["file"]
+      if not isinstance(file, str) or not _SHARD_NAME.match(file):
+        raise StoreError(f"index entry of shard {file!r}: the file must be a plain *.h5 name inside the "
+                         "dataset root (no folders, no '..')")
+      if not isinstance(d["sha256"], str) or not re.fullmatch(r"[0-9a-f]{64}", d["sha256"]):
+        raise ValueError(f"sha256 {d['sha256']!r} is not a SHA-256 hex digest")
       eps = tuple(EpisodeEntry.from_json(e) for e in d["episodes"])
-      return cls(file=str(d["file"]), size=int(d["size"]), sha256=str(d["sha256"]),
-                 n_episodes=int(d["n_episodes"]), episodes=eps)
-    except (KeyError, TypeError, ValueError) as e:
-      raise StoreError(f"index entry of shard {d.get('file', '?') if isinstance(d, dict) else d!r} "
-                       f"is malformed: {e}") from None
+      for e in eps:
+        if e.shard != file:
+          raise StoreError(f"index entry of shard {file!r} lists episode {e.id!r} of shard {e.shard!r}; "
+                           "an entry may list only its own shard's episodes")
+        if not isinstance(e.key, str) or not _EPISODE_KEY.match(e.key):
+          raise StoreError(f"index entry of shard {file!r}: episode {e.id!r} has key {e.key!r}, not a plain "
+                           "group name (digits)")
+      return cls(file=file, size=int(d["size"]), sha256=d["sha256"], n_episodes=int(d["n_episodes"]),
+                 episodes=eps)
+    except StoreError:
+      raise
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+      raise StoreError(f"index entry of shard {name!r} is malformed: {type(e).__name__}: {e}") from None
 
 
 # ---- index file ---------------------------------------------------------------------------------
@@ -172,12 +201,20 @@ def _index_path(root: pathlib.Path) -> pathlib.Path:
 def read_index(root: PathLike) -> dict[str, ShardInfo]:
   """The shards the index lists, by file name (empty when there is no index yet).
 
+  Entries that are malformed or unsafe (see :meth:`ShardInfo.from_json`) are
+  left out here; :func:`open_dataset` names them in its report.
+
   Raises :class:`StoreError` if ``index.json`` exists but is not a valid index
   (rebuild it from the shards with :func:`rebuild_index`).
   """
-  path = _index_path(pathlib.Path(root))
+  return _read_index(pathlib.Path(root))[0]
+
+
+def _read_index(root: pathlib.Path) -> tuple[dict[str, ShardInfo], list[tuple[str, str, object]]]:
+  """``(shards by file, [(entry name, reason, raw entry), ...] of the entries left out)``."""
+  path = _index_path(root)
   if not path.exists():
-    return {}
+    return {}, []
   try:
     d = json.loads(path.read_text())
   except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
@@ -188,8 +225,24 @@ def read_index(root: PathLike) -> dict[str, ShardInfo]:
   if d.get("version") != FORMAT_VERSION:
     raise StoreError(f"{path} has format version {d.get('version')!r}; this reader knows version "
                      f"{FORMAT_VERSION}")
-  shards = [ShardInfo.from_json(s) for s in d.get("shards", [])]
-  return {s.file: s for s in shards}
+  raw = d.get("shards", [])
+  if not isinstance(raw, list):
+    raise StoreError(f"{path}: 'shards' must be a list, got {type(raw).__name__}; rebuild the index with "
+                     "ucag_jax.data.store.rebuild_index(root)")
+  shards: dict[str, ShardInfo] = {}
+  bad: list[tuple[str, str, object]] = []
+  for i, entry in enumerate(raw):
+    name = str(entry.get("file", f"shards[{i}]")) if isinstance(entry, dict) else f"shards[{i}]"
+    try:
+      info = ShardInfo.from_json(entry)
+    except StoreError as e:
+      bad.append((name, str(e), entry))
+      continue
+    if info.file in shards:
+      bad.append((name, f"listed twice in {INDEX_FILE}; the first entry is used", entry))
+      continue
+    shards[info.file] = info
+  return shards, bad
 
 
 def _write_json_atomic(path: pathlib.Path, obj) -> None:
@@ -207,10 +260,11 @@ def _write_json_atomic(path: pathlib.Path, obj) -> None:
   _fsync_dir(path.parent)
 
 
-def _write_index(root: pathlib.Path, shards: dict[str, ShardInfo]) -> None:
+def _write_index(root: pathlib.Path, shards: dict[str, ShardInfo], keep_raw: Sequence[object] = ()) -> None:
+  """Rewrite the index: ``shards``, plus ``keep_raw`` entries (ones this reader left out) as they were."""
   _write_json_atomic(_index_path(root), {
       "format": FORMAT_NAME, "version": FORMAT_VERSION,
-      "shards": [shards[k].to_json() for k in sorted(shards)]})
+      "shards": [shards[k].to_json() for k in sorted(shards)] + list(keep_raw)})
 
 
 @contextlib.contextmanager
@@ -266,12 +320,14 @@ def _meta_from_json(text) -> schema.EpisodeMeta:
 def _write_array(g: h5py.Group, name: str, arr: np.ndarray) -> None:
   arr = np.asarray(arr)
   kw = {}
-  if arr.ndim and arr.size and arr.nbytes >= _COMPRESS_MIN_BYTES:
-    kw = dict(compression="gzip", compression_opts=4, shuffle=True)
+  if arr.ndim and arr.size:
+    # Fletcher-32 on every chunk: a damaged byte fails the read (HDF5 checks it), so rebuild_index
+    # never adopts a damaged shard even when no reference hash is left.
+    kw = dict(fletcher32=True, chunks=True)
+    if arr.nbytes >= _COMPRESS_MIN_BYTES:
+      kw.update(compression="gzip", compression_opts=4, shuffle=True)
     if name in _IMAGE_FIELDS:
       kw["chunks"] = (1,) + arr.shape[1:]  # one frame per chunk: frame ranges read only their chunks
-    else:
-      kw["chunks"] = True
   g.create_dataset(name, data=arr, **kw)
 
 
@@ -337,9 +393,10 @@ def write_shard(root: PathLike, shard_name: str, episodes: Sequence[schema.Episo
     raise
   _fsync_dir(root)
   with _index_lock(root):
-    shards = read_index(root)
+    shards, bad = _read_index(root)
     shards[shard_name] = info
-    _write_index(root, shards)
+    # Entries this reader cannot parse stay as they were (never lose an entry), unless now replaced.
+    _write_index(root, shards, [raw for name, _, raw in bad if name != shard_name])
   return info
 
 
@@ -535,6 +592,10 @@ class Dataset:
 
   def _entry(self, entry) -> EpisodeEntry:
     if isinstance(entry, EpisodeEntry):
+      info = self.shards.get(entry.shard)
+      if info is None or entry not in info.episodes:
+        raise KeyError(f"episode {entry.id!r} (shard {entry.shard!r}) is not a usable episode of {self.root}; "
+                       "pass an entry of dataset.episodes, its id or its position")
       return entry
     if isinstance(entry, (int, np.integer)):
       return self.episodes[int(entry)]
@@ -569,8 +630,11 @@ def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
       raise StoreError(f"{root} has no {INDEX_FILE} but {len(h5)} shard files: rebuild the index "
                        "with ucag_jax.data.store.rebuild_index(root)")
     warnings.warn(f"{root} holds no shards yet (no {INDEX_FILE}): an empty dataset", stacklevel=2)
-  index = read_index(root)
-  report = StoreReport(root=str(root), n_shards=len(index))
+  index, bad = _read_index(root)
+  report = StoreReport(root=str(root), n_shards=len(index) + len(bad))
+  for name, reason, _ in bad:  # one bad entry never sinks the dataset: skip it, name it, read the rest
+    report.skipped.append((name, reason))
+    warnings.warn(f"skipping index entry {name!r} of {root / INDEX_FILE}: {reason}", stacklevel=2)
   ok: dict[str, ShardInfo] = {}
   for name in sorted(index):
     reason = _check_shard(root / name, index[name], check)
@@ -579,7 +643,8 @@ def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
     else:
       report.skipped.append((name, reason))
       warnings.warn(f"skipping shard {root / name}: {reason}", stacklevel=2)
-  report.orphans = sorted(p.name for p in root.glob("*.h5") if p.name not in index)
+  listed = set(index) | {name for name, _, _ in bad}
+  report.orphans = sorted(p.name for p in root.glob("*.h5") if p.name not in listed)
   if report.orphans:
     warnings.warn(f"{root}: shard files not in the index (unfinished writes?): {report.orphans}",
                   stacklevel=2)
