@@ -30,6 +30,21 @@ def _write_mp4(path, frames_bgr, fps=10.0):
   wr.release()
 
 
+def _write_av1(path, frames_bgr, fps=10.0):
+  """AV1 (libsvtav1, LeRobot's default codec) in mp4, written with PyAV."""
+  import av
+  h, w = frames_bgr.shape[1:3]
+  with av.open(str(path), "w") as c:
+    s = c.add_stream("libsvtav1", rate=int(fps))
+    s.width, s.height, s.pix_fmt = w, h, "yuv420p"
+    s.options = {"preset": "12"}
+    for f in frames_bgr:
+      for pkt in s.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(f[:, :, ::-1]), format="rgb24")):
+        c.mux(pkt)
+    for pkt in s.encode():
+      c.mux(pkt)
+
+
 def _garbage(path):
   path.write_bytes(b"\x89HDF-not-really" + np.random.default_rng(0).bytes(4000))
 
@@ -145,6 +160,49 @@ def test_robomimic_round_trip_and_skips(tmp_path):
   assert [(e, c) for e, c, _ in rep.masked] == [("lift.hdf5:demo_1", "robot0_eye_in_hand")]
 
 
+def test_raw_robosuite_demo_says_to_run_dataset_states_to_obs(tmp_path):
+  path = tmp_path / "demo.hdf5"
+  with h5py.File(path, "w") as f:  # what robosuite's collect_human_demonstrations writes
+    data = f.create_group("data")
+    data.attrs["env"] = "Lift"
+    data.attrs["env_info"] = json.dumps({"robots": ["Panda"]})
+    for d in range(2):
+      g = data.create_group(f"demo_{d + 1}")
+      g["states"] = np.zeros((6, 32))
+      g["actions"] = np.zeros((6, 7))
+  with pytest.warns(UserWarning, match="dataset_states_to_obs"):
+    stream = robomimic.iter_episodes(path, calibration=_robomimic_calib(), image_size=S)
+    assert list(stream) == []
+  assert stream.skipped.count("file") == 1
+  assert "dataset_states_to_obs" in stream.skipped.skipped[0][2] and "obs/" in stream.skipped.skipped[0][2]
+
+
+def test_rotation_helpers_are_scipys():
+  from scipy.spatial.transform import Rotation
+  rng = np.random.default_rng(0)
+  q = rng.normal(size=(4, 5, 4))
+  q[0, 0] = 0.0
+  q[1, 1, 2] = np.nan
+  R = C.quat_wxyz_to_matrix(q)
+  assert R.shape == (4, 5, 3, 3)
+  np.testing.assert_allclose(R[2], Rotation.from_quat(q[2][:, [1, 2, 3, 0]]).as_matrix(), atol=1e-12)
+  np.testing.assert_array_equal(R[0, 0], np.eye(3))  # zero quaternion: identity
+  assert np.isnan(R[1, 1]).all() and np.isfinite(np.delete(R.reshape(20, 9), 6, 0)).all()
+  T = np.zeros((3, 4, 4))
+  T[:, :3, :3] = Rotation.from_rotvec(rng.normal(size=(3, 3))).as_matrix()
+  T[:, :3, 3] = rng.normal(size=(3, 3))
+  T[:, 3, 3] = 1.0
+  T[1] = 0.0  # an untracked frame (zeros)
+  inv = C.se3_inverse(T)
+  for i in (0, 2):
+    np.testing.assert_allclose(inv[i] @ T[i], np.eye(4), atol=1e-12)
+  np.testing.assert_array_equal(inv[1][:3], 0.0)
+  # The numpy formulas are gone: these are thin wrappers of scipy.spatial.transform.
+  import inspect
+  assert "Rotation" in inspect.getsource(C.quat_wxyz_to_matrix)
+  assert "RigidTransform" in inspect.getsource(C.se3_inverse)
+
+
 def test_robomimic_joint_space_commands_and_jacobian(tmp_path):
   demos = _robomimic_file(tmp_path / "joint.hdf5", controller="JOINT_POSITION", drop_wrist_in=(), bad_demo=-1)
   stream = robomimic.iter_episodes(tmp_path / "joint.hdf5", _robomimic_calib(), image_size=S,
@@ -208,7 +266,7 @@ def test_libero_keys_and_calibration_json(tmp_path):
 
 
 # ---- LeRobot v3 -------------------------------------------------------------------------------------
-def _lerobot_dataset(root, lengths=(5, 7), fps=10):
+def _lerobot_dataset(root, lengths=(5, 7), fps=10, codec="mp4v"):
   import pyarrow as pa
   import pyarrow.parquet as pq
   rng = np.random.default_rng(2)
@@ -256,8 +314,9 @@ def _lerobot_dataset(root, lengths=(5, 7), fps=10):
                  root / "meta" / "tasks.parquet")
   n = sum(lengths)
   levels = (np.arange(n) * 20 + 10).astype(np.uint8)  # video frame i is grey level 20 i + 10
-  _write_mp4(root / "videos" / key / "chunk-000" / "file-000.mp4",
-             np.broadcast_to(levels[:, None, None, None], (n, 24, 32, 3)), fps)
+  write = _write_av1 if codec == "av1" else _write_mp4
+  write(root / "videos" / key / "chunk-000" / "file-000.mp4",
+        np.broadcast_to(levels[:, None, None, None], (n, 24, 32, 3)), fps)
   return states, actions, levels
 
 
@@ -307,6 +366,40 @@ def test_lerobot_round_trip(tmp_path):
     assert not ep.view_valid[:, 1].any() and not ep.rgb[:, 1].any()
     offset += T
   assert [c for _, c, _ in rep.masked] == ["observation.images.wrist"] * 2
+
+
+def test_lerobot_av1_video_decodes(tmp_path):
+  """LeRobot's default codec (AV1, libsvtav1) decodes: no frame is masked (issue 17)."""
+  import av
+  if "libsvtav1" not in av.codecs_available:
+    pytest.skip("this PyAV build has no AV1 encoder to write the test file")
+  root = tmp_path / "ds"
+  states, _, levels = _lerobot_dataset(root, codec="av1")
+  with av.open(str(root / "videos" / "observation.images.top" / "chunk-000" / "file-000.mp4")) as c:
+    assert c.streams.video[0].codec_context.name in ("libdav1d", "av1", "libaom-av1")
+  stream = lerobot.iter_episodes(root, PANDA_MAP, _lerobot_calib(), cameras=["top"], image_size=S)
+  eps = list(stream)
+  assert len(eps) == 2 and stream.skipped.masked == [], stream.skipped.summary()
+  offset = 0
+  for e, ep in enumerate(eps):
+    T = len(states[e])
+    assert ep.view_valid[:, 0].all()
+    np.testing.assert_allclose(ep.rgb[:, 0].reshape(T, -1).mean(-1), levels[offset:offset + T], atol=6)
+    offset += T
+  assert C.video_size(root / "videos" / "observation.images.top" / "chunk-000" / "file-000.mp4")[:2] == (32, 24)
+
+
+def test_video_frames_any_order_repeats_and_past_the_end(tmp_path):
+  frames = np.broadcast_to((np.arange(12) * 20 + 10).astype(np.uint8)[:, None, None, None], (12, 24, 32, 3))
+  _write_mp4(tmp_path / "v.mp4", frames)
+  rgb, ok = C.read_video_frames(tmp_path / "v.mp4", np.array([9, 3, 3, 40, -1, 11]), S)
+  assert ok.tolist() == [True, True, True, False, False, True]
+  np.testing.assert_allclose(rgb[ok].reshape(ok.sum(), -1).mean(-1), [190, 70, 70, 230], atol=6)
+  with pytest.raises(C.VideoError):
+    C.read_video_frames(tmp_path / "missing.mp4", np.array([0]), S)
+  _garbage(tmp_path / "g.mp4")
+  with pytest.raises(C.VideoError):
+    C.video_size(tmp_path / "g.mp4")
 
 
 def test_lerobot_corrupt_inputs_skipped(tmp_path):

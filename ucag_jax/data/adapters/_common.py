@@ -1,5 +1,9 @@
 """What every adapter shares: camera calibration, the skip report, image fitting, video, FK.
 
+Video is decoded with PyAV (FFmpeg; AV1 through dav1d), images are resized
+and still-image bytes decoded with opencv; rotations use
+``scipy.spatial.transform``.
+
 Calibration (given by the user; the public formats do not carry it)::
 
   {"T_world_base": [[...4x4...]],                # optional, default identity
@@ -304,27 +308,54 @@ class VideoError(RuntimeError):
   """A video cannot be opened or decoded."""
 
 
-def video_size(path: PathLike) -> tuple[int, int, float, int]:
-  """``(width, height, fps, frame count)`` of a video (opencv); raises :class:`VideoError`."""
-  import cv2
-  cap = cv2.VideoCapture(str(path))
+def _open_video(path: PathLike):
+  """``(container, stream)`` of a video's first video stream (PyAV); raises :class:`VideoError`."""
+  import av  # noqa: PLC0415
   try:
-    if not cap.isOpened():
-      raise VideoError(f"opencv cannot open video {path}")
-    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    container = av.open(str(path))
+  except (av.FFmpegError, OSError, ValueError) as e:
+    raise VideoError(f"cannot open video {path} ({type(e).__name__}: {e})") from None
+  if not container.streams.video:
+    container.close()
+    raise VideoError(f"video {path} has no video stream")
+  stream = container.streams.video[0]
+  stream.thread_type = "AUTO"
+  return container, stream
+
+
+def _stream_fps(stream) -> float:
+  rate = stream.average_rate or stream.guessed_rate or stream.base_rate
+  return float(rate) if rate else 0.0
+
+
+def video_size(path: PathLike) -> tuple[int, int, float, int]:
+  """``(width, height, fps, frame count)`` of a video (PyAV; count 0 when the file does not say).
+
+  Raises:
+    VideoError: the file cannot be opened or reports no size.
+  """
+  container, stream = _open_video(path)
+  try:
+    w, h = int(stream.codec_context.width), int(stream.codec_context.height)
     if w <= 0 or h <= 0:
       raise VideoError(f"video {path} reports size {w}x{h}")
-    return w, h, float(cap.get(cv2.CAP_PROP_FPS)), int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    return w, h, _stream_fps(stream), int(stream.frames or 0)
   finally:
-    cap.release()
+    container.close()
 
 
 def read_video_frames(path: PathLike, indices: np.ndarray, S: int, mode: str = "crop",
                       cal: Optional[CameraCalibration] = None) -> tuple[np.ndarray, np.ndarray]:
   """Decode the frames ``indices`` of a video, fitted to ``S``.
 
+  Decoding is PyAV's (FFmpeg's decoders, dav1d for AV1: LeRobot's default
+  codec, which opencv's build cannot decode). A frame's number is its
+  presentation time × the stream's frame rate, counted from the stream's
+  start; the decoder seeks to the keyframe before the first wanted frame.
+
   Args:
-    path: the video file (anything opencv's FFmpeg backend decodes).
+    path: the video file (any container/codec FFmpeg decodes: mp4 with AV1,
+      H.264, MPEG-4, ...).
     indices: ``(N,)`` int frame numbers (0-based; any order, repeats allowed).
     S: output side; mode: see :func:`fit_square`; cal: flips to apply.
 
@@ -335,38 +366,40 @@ def read_video_frames(path: PathLike, indices: np.ndarray, S: int, mode: str = "
   Raises:
     VideoError: the file cannot be opened.
   """
-  import cv2
+  import av  # noqa: PLC0415
   idx = np.asarray(indices, np.int64)
   out = np.zeros((len(idx), S, S, 3), np.uint8)
   ok = np.zeros(len(idx), bool)
-  if len(idx) == 0:
+  want = sorted(set(int(i) for i in idx if i >= 0))
+  if not want:
     return out, ok
-  cap = cv2.VideoCapture(str(path))
+  container, stream = _open_video(path)
+  got: dict[int, np.ndarray] = {}
   try:
-    if not cap.isOpened():
-      raise VideoError(f"opencv cannot open video {path}")
-    want = sorted(set(int(i) for i in idx if i >= 0))
-    if not want:
-      return out, ok
-    pos = 0
-    if want[0] > 0:
-      cap.set(cv2.CAP_PROP_POS_FRAMES, want[0])
-      pos = int(round(cap.get(cv2.CAP_PROP_POS_FRAMES)))
-      if pos != want[0]:  # inexact seek: decode from the start instead
-        cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
-        pos = 0
-    got: dict[int, np.ndarray] = {}
+    fps = _stream_fps(stream)
+    tb = float(stream.time_base) if stream.time_base else 0.0
+    if fps <= 0 or tb <= 0:
+      raise VideoError(f"video {path} reports no frame rate / time base")
+    start = stream.start_time or 0
     targets = set(want)
-    while pos <= want[-1]:
-      good, frame = cap.read()
-      if not good:
-        break
-      if pos in targets:
-        rgb = orient(frame[:, :, ::-1], cal)
-        got[pos] = fit_square(rgb, S, mode)
-      pos += 1
+    if want[0] > 0:
+      try:  # to the keyframe at or before the first wanted frame
+        container.seek(start + int((want[0] / fps) / tb), stream=stream, backward=True)
+      except av.FFmpegError:
+        container.seek(0)
+    try:
+      for frame in container.decode(stream):
+        if frame.pts is None:
+          continue
+        i = int(round((frame.pts - start) * tb * fps))
+        if i in targets and i not in got:
+          got[i] = fit_square(orient(frame.to_ndarray(format="rgb24"), cal), S, mode)
+        if i >= want[-1]:
+          break
+    except (av.FFmpegError, ValueError):
+      pass  # a damaged tail: the frames decoded so far count, the rest stay masked
   finally:
-    cap.release()
+    container.close()
   for n, i in enumerate(idx):
     if int(i) in got:
       out[n] = got[int(i)]
@@ -375,27 +408,48 @@ def read_video_frames(path: PathLike, indices: np.ndarray, S: int, mode: str = "
 
 
 # ---- camera geometry ----------------------------------------------------------------------------
+def _is_rotation(R: np.ndarray) -> np.ndarray:
+  """``(..., 3, 3) -> (...)`` bool: finite, orthonormal to 1e-3 and right-handed."""
+  R = np.asarray(R, np.float64)
+  fin = np.isfinite(R).all((-1, -2))
+  Rf = np.where(fin[..., None, None], R, np.eye(3))
+  err = np.abs(np.swapaxes(Rf, -1, -2) @ Rf - np.eye(3)).max((-1, -2))
+  return fin & (err < 1e-3) & (np.linalg.det(Rf) > 0)
+
+
 def se3_inverse(T: np.ndarray) -> np.ndarray:
-  """Inverse of ``(..., 4, 4)`` rigid transforms."""
-  R = np.swapaxes(T[..., :3, :3], -1, -2)
-  out = np.zeros_like(T)
-  out[..., :3, :3] = R
-  out[..., :3, 3] = -np.einsum("...ij,...j->...i", R, T[..., :3, 3])
-  out[..., 3, 3] = 1.0
-  return out
+  """Inverse of ``(..., 4, 4)`` rigid transforms (``scipy.spatial.transform.RigidTransform``).
+
+  A pose whose rotation block is no rotation (an untracked frame's zeros)
+  maps to zeros with a 1 in the corner; NaN stays NaN.
+  """
+  from scipy.spatial.transform import RigidTransform  # noqa: PLC0415
+  T = np.asarray(T, np.float64)
+  flat = T.reshape(-1, 4, 4)
+  good = _is_rotation(flat[:, :3, :3]) & np.isfinite(flat[:, :3, 3]).all(-1)
+  out = np.zeros_like(flat)
+  out[:, 3, 3] = 1.0
+  if good.any():
+    out[good] = RigidTransform.from_matrix(flat[good]).inv().as_matrix()
+  out[~np.isfinite(flat).all((-1, -2))] = np.nan
+  return out.reshape(T.shape)
 
 
 def quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
-  """``(..., 4)`` quaternions wxyz (normalised here) -> ``(..., 3, 3)``."""
+  """``(..., 4)`` quaternions wxyz (normalised here) -> ``(..., 3, 3)`` (``scipy`` ``Rotation``).
+
+  A zero quaternion gives the identity; a non-finite one gives NaN.
+  """
+  from scipy.spatial.transform import Rotation  # noqa: PLC0415
   q = np.asarray(q, np.float64)
-  n = np.linalg.norm(q, axis=-1, keepdims=True)
-  q = q / np.where(n > 1e-12, n, 1.0)
-  w, x, y, z = np.moveaxis(q, -1, 0)
-  return np.stack([
-      np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-      np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-      np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-  ], -2)
+  flat = q.reshape(-1, 4)
+  fin = np.isfinite(flat).all(-1)
+  good = fin & (np.linalg.norm(np.where(fin[:, None], flat, 0.0), axis=-1) > 1e-12)
+  out = np.broadcast_to(np.eye(3), (len(flat), 3, 3)).copy()
+  if good.any():
+    out[good] = Rotation.from_quat(flat[good][:, [1, 2, 3, 0]]).as_matrix()  # scipy: scalar last
+  out[~fin] = np.nan
+  return out.reshape(q.shape[:-1] + (3, 3))
 
 
 def poses(R: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -19,8 +19,9 @@ The layout::
 
 Frames of a video feature are located per episode by time: frame ``i`` of
 episode ``e`` is video frame ``round((from_timestamp_e + timestamp_i) *
-video_fps)`` of its file, decoded with opencv (``cv2.VideoCapture``). Features
-of dtype ``image`` (PNG/JPEG bytes in the parquet) are decoded too.
+video_fps)`` of its file, decoded with PyAV (FFmpeg: AV1, LeRobot's default
+codec since v3, through dav1d; H.264, ...). Features of dtype ``image``
+(PNG/JPEG bytes in the parquet) are decoded too (opencv).
 
 What the dataset lacks comes from the user: a :class:`LeRobotMapping` (which
 state / action entries are which 80-d layout slots, and the embodiment) and a

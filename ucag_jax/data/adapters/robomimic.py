@@ -29,7 +29,9 @@ embodiment whose model matches the robot (FK Jacobian at each frame);
 otherwise ``J_valid`` is False. Camera geometry comes from the user's
 :class:`~ucag_jax.data.adapters.Calibration`; a camera without images in a
 demo gets ``view_valid`` False and zero images. Depth is not stored (robosuite
-depth is normalised, not metric).
+depth is normalised, not metric). A raw robosuite ``demo.hdf5`` (simulator
+``states`` but no ``obs/``) is skipped with the hint to render it with
+robomimic's ``dataset_states_to_obs`` first.
 """
 
 from __future__ import annotations
@@ -85,6 +87,13 @@ def _find(group, names) -> Optional[str]:
     if n in group:
       return n
   return None
+
+
+RAW_ROBOSUITE_HINT = (
+    "a raw robosuite demo file: its demos hold simulator 'states' and 'actions' but no 'obs/' group. "
+    "Render the observations first with robomimic's dataset_states_to_obs, e.g. `python "
+    "robomimic/scripts/dataset_states_to_obs.py --dataset demo.hdf5 --output_name image.hdf5 --done_mode 2 "
+    "--camera_names agentview robot0_eye_in_hand --camera_height 84 --camera_width 84`, and read image.hdf5")
 
 
 def _demo_order(name: str):
@@ -186,6 +195,10 @@ def iter_episodes(path, calibration: Optional[C.Calibration] = None, *,
             demos = [d for d in demos if d in keep]
           if max_demos is not None:
             demos = demos[:max_demos]
+          if demos and not any("obs" in data[d] for d in demos):
+            raw = any("states" in data[d] for d in demos)
+            report.skip("file", str(fpath), (RAW_ROBOSUITE_HINT if raw else "its demos have no 'obs' group"))
+            continue
           ctx = _file_context(fpath, data, env_args, calibration, cameras, embodiment, task,
                               instruction, action_space, report)
         except Exception as e:  # damaged metadata
