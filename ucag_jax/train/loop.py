@@ -20,8 +20,8 @@ skips; the logged ``lr_*`` is the schedule at the loop's step.)
 window means of the metrics), TensorBoard events under ``<run_dir>/tb``
 (tensorboardX, which brax installs; skipped with a message if missing),
 checkpoints ``<run_dir>/step_*.npz`` every ``ckpt_every`` steps and at the
-end (atomic, last ``keep``), and shows a tqdm progress bar with ETA (a
-printed bar if tqdm is missing). Only process 0 writes.
+end (atomic, last ``keep``), and shows a tqdm progress bar with ETA. Only
+process 0 writes.
 """
 
 from __future__ import annotations
@@ -222,39 +222,18 @@ class FitResult:
 
 
 class _Progress:
-  """tqdm if installed, else a bar printed every few percent."""
+  """A tqdm progress bar with ETA on stderr (tqdm is a pinned dependency); nothing when disabled."""
 
   def __init__(self, start: int, total: int, enabled: bool, desc: str):
-    self.start, self.total, self.enabled, self.desc = start, total, enabled, desc
     self.bar = None
-    self.t0 = time.time()
-    self.last_print = -1
-    if not enabled:
-      return
-    try:
+    if enabled:
       import tqdm  # noqa: PLC0415
       self.bar = tqdm.tqdm(total=total, initial=start, desc=desc, dynamic_ncols=True, file=sys.stderr)
-    except ImportError:
-      print("[train] tqdm is not installed: printing a simple progress bar", file=sys.stderr)
 
   def update(self, step: int, loss: float):
-    if not self.enabled:
-      return
     if self.bar is not None:
       self.bar.update(step - self.bar.n)
       self.bar.set_postfix(loss=f"{loss:.4g}", refresh=False)
-      return
-    frac = step / max(self.total, 1)
-    pct = int(frac * 100)
-    if pct // 5 == self.last_print // 5 and step != self.total:
-      return
-    self.last_print = pct
-    done = step - self.start
-    rate = done / max(time.time() - self.t0, 1e-9)
-    eta = (self.total - step) / rate if rate > 0 else float("inf")
-    bar = "#" * int(frac * 30)
-    print(f"{self.desc} [{bar:<30}] {step}/{self.total} loss {loss:.4g} eta {eta:.0f}s",
-          file=sys.stderr, flush=True)
 
   def close(self):
     if self.bar is not None:
