@@ -252,14 +252,14 @@ def _bench_translate(batches, geoms, reps):
   T = jnp.eye(4, dtype=jnp.float32)
   impls = {"before": _translate_before, "after": ucag_jax.translate}
   g1 = jnp.full((30, 30), 0.01, jnp.float32)
-  m_shared = jnp.ones((30, 30), bool)
-  m_steps = m_shared.at[20:].set(False).at[5, 3].set(False)  # rows differ between steps
+  m_end = jnp.ones((30, 30), bool).at[20:].set(False)  # a window past the episode's end at step 20
+  m_steps = m_end.at[5, 3].set(False)  # and one channel dropped at step 5: rows differ between steps
   cases = [("single call, no motion_mask", lambda f: jax.jit(lambda g, s, T_, J_: f(g, s, T_, J_, robot=geom)),
             (g1, state, T, J)),
-           ("single call, motion_mask (same rows every step)",
+           ("single call, motion_mask (steps 20-29 past the end)",
             lambda f: jax.jit(lambda g, s, T_, J_, m: f(g, s, T_, J_, robot=geom, motion_mask=m)),
-            (g1, state, T, J, m_shared)),
-           ("single call, motion_mask (rows differ by step)",
+            (g1, state, T, J, m_end)),
+           ("single call, motion_mask (past the end + a channel dropped at step 5)",
             lambda f: jax.jit(lambda g, s, T_, J_, m: f(g, s, T_, J_, robot=geom, motion_mask=m)),
             (g1, state, T, J, m_steps))]
   print("| call | before µs (best) | after µs (best) | before µs (mean) | after µs (mean) | speed-up (best) |")

@@ -244,3 +244,15 @@ def test_rotation_block_must_be_a_rotation():
   du = np.abs(exact - np.asarray(state)).max()
   assert np.abs(drift - exact).max() < 1e-3 * du  # raw use would be ~1e-2 * du
   assert np.isfinite(np.asarray(f(jnp.zeros((4, 4))))).all()  # a masked sample's T
+
+
+def test_steps_past_the_end_keep_the_single_factorisation_path():
+  """A window whose tail is masked (past the episode's end) solves like the shared case, same result."""
+  geom, g, state, T, J = _setup("gr1", jnp.float32)
+  m = np.ones((H, 30), bool)
+  m[H // 2:] = False
+  f = jax.jit(lambda m_: TR.translate(g, state, T, J, robot=geom, motion_mask=m_)[0])
+  u = np.asarray(f(jnp.asarray(m)))
+  full = np.asarray(f(jnp.ones((H, 30), bool)))
+  np.testing.assert_allclose(u[:H // 2], full[:H // 2], rtol=0, atol=0)  # same factorisation, same bits
+  np.testing.assert_array_equal(u[H // 2:], np.broadcast_to(np.asarray(state) * geom.command_mask, (H - H // 2, 80)))

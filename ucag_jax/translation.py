@@ -215,7 +215,8 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
   joint columns, ``c = max(max|A|, λ)`` and ``A' = A / c``, step h solves
   ``(W_h A' A'ᵀ W_h + λ'² I) y_h = W_h x_h`` (``W_h`` the 0/1 row mask) by
   Cholesky — one factorisation with H right-hand sides when every step keeps
-  the same rows, else one batched over the steps — and ``Δu_h = A'ᵀ y_h / c``, which is exactly
+  the same rows (or none, like steps past an episode's end), else one batched
+  over the steps — and ``Δu_h = A'ᵀ y_h / c``, which is exactly
   ``Aᵀ (A Aᵀ + λ² I)⁻¹ x`` on the kept rows. The damping is scale-aware:
   ``λ'² = max((λ / c)², 16 ε max diag(A' A'ᵀ))`` (ε the dtype's epsilon), so
   the factorisation stays positive definite for J of any magnitude or rank;
@@ -297,15 +298,20 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
   eye = lam2 * jnp.eye(_N_ROWS, dtype=dtype)
   rhs = x / sx
 
-  def shared_mask(_):  # every step keeps the same rows (the usual case): one factorisation, H right sides
-    L = _cholesky(jnp.where(w[0, :, None] & w[0, None, :], G, 0) + eye)
+  # Steps that keep no task row have x = 0, hence y = 0 under any factorisation: they never force the
+  # per-step path (a window past the episode's end is the common case).
+  w_any = jnp.any(w, axis=0)  # (14,) the rows some step keeps
+  shared = jnp.all(jnp.all(w == w_any[None], axis=1) | ~jnp.any(w, axis=1))
+
+  def shared_mask(_):  # every step keeps the same rows (or none): one factorisation, H right-hand sides
+    L = _cholesky(jnp.where(w_any[:, None] & w_any[None, :], G, 0) + eye)
     return _cho_solve(L, rhs.T).T
 
   def per_step(_):  # one batched factorisation over the H steps
     L = _cholesky(jnp.where(w[:, :, None] & w[:, None, :], G, 0) + eye)  # (H, 14, 14)
     return _cho_solve(L, rhs[..., None])[..., 0]
 
-  y = jax.lax.cond(jnp.all(w == w[0:1]), shared_mask, per_step, None)  # (H, 14)
+  y = jax.lax.cond(shared, shared_mask, per_step, None)  # (H, 14)
   du = (y @ A) * (sx / c)  # (H, 80)
 
   # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution.
