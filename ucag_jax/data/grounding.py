@@ -54,7 +54,7 @@ class GroundSet:
     embodiment: registry name.
     tasks: ``(T,)`` task names; ``task_index (N,)`` int32 into it.
     instructions: ``(N,)`` tuples of the sample's training paraphrases.
-    rgb: ``(N, K, S, S, 3)`` uint8; view_mask ``(N, K)`` bool.
+    rgb: ``(N, K, S, S, 3)`` uint8 (K = 1: the front view); view_mask ``(N, K)`` bool.
     target_px: ``(N, K, 2)`` float32 (u, v) / S of the named object's centre;
       target_cam ``(N, K, 3)`` float32 its camera-frame position (m);
       target_mask ``(N, K)`` bool (in front of the camera and inside the image).
@@ -127,6 +127,13 @@ def project(T_world_cam_Kx4x4: np.ndarray, K_Kx3x3: np.ndarray, p_world_x3: np.n
   return p_cam, np.where(visible[..., None], uv, 0.0), visible
 
 
+@dataclasses.dataclass
+class _FrontObs:
+  T_world_cam: np.ndarray  # (B, 1, 4, 4)
+  K: np.ndarray  # (B, 1, 3, 3)
+  view_mask: np.ndarray  # (B, 1)
+
+
 def _label(env, state, obs, task, image_size: int):
   """Per-environment labels of one reset batch (host side)."""
   scene = env.scene
@@ -157,10 +164,29 @@ def _label(env, state, obs, task, image_size: int):
   return out
 
 
+def _front_renderer(env):
+  """``(geom_xpos, geom_xmat, cam_xpos, cam_xmat)`` batches → view 0's ``rgb (B, S, S, 3)``,
+  ``T_world_cam (B, 4, 4)`` and ``K (B, 3, 3)`` (jitted; only the front view is rendered)."""
+  import jax  # noqa: PLC0415
+  from ucag_jax.sim import render  # noqa: PLC0415
+  cam0 = int(env.camera_ids[0])
+  rm, rcfg, S = env.render_model, env.render_config, env.image_size
+
+  def one(gx, gm, cx, cm):
+    T = render.camera_pose(cx[cam0], cm[cam0])
+    K = render.camera_intrinsics(rm, cam0, S)
+    return render.render(rm, rcfg, gx, gm, T, K).rgb, T, K
+
+  return jax.jit(jax.vmap(one))
+
+
 def render_set(embodiment: str, n_per_task: int, *, seed_base: int = TRAIN_SEED_BASE, image_size: int = 64,
                tasks: Sequence[str] | None = None, batch: int = 64, cache_dir: str | None = CACHE_DIR,
-               verbose: bool = True) -> GroundSet:
-  """Reset-only renders of ``n_per_task`` layouts of each task of ``embodiment``.
+               start_noise_rad: float = 0.3, verbose: bool = True) -> GroundSet:
+  """Reset-only renders of the front view (view 0) of ``n_per_task`` layouts of each task of ``embodiment``.
+
+  The arm starts at a random pose near home (``start_noise_rad``, as the
+  demonstrations do), so it is not always in the same place in the image.
 
   Args:
     embodiment: registry name.
@@ -184,7 +210,8 @@ def render_set(embodiment: str, n_per_task: int, *, seed_base: int = TRAIN_SEED_
   names = tuple(t.name for t in task_objs)
   path = None
   if cache_dir:
-    tag = hashlib.sha1(repr((embodiment, names, n_per_task, seed_base, image_size, 1)).encode()).hexdigest()[:10]
+    tag = hashlib.sha1(repr((embodiment, names, n_per_task, seed_base, image_size, float(start_noise_rad),
+                             2)).encode()).hexdigest()[:10]
     path = os.path.join(cache_dir, f"{embodiment}_{n_per_task}_{tag}.npz")
     if os.path.exists(path):
       try:
@@ -195,13 +222,17 @@ def render_set(embodiment: str, n_per_task: int, *, seed_base: int = TRAIN_SEED_
   parts: dict[str, list] = {k: [] for k in _SET_FIELDS + ("instructions",)}
   for j, task in enumerate(task_objs):
     env = envs.Env(embodiment, task, backend="c", image_size=image_size)
+    if j == 0:
+      front = _front_renderer(env)  # one compile per embodiment: the scene, not the task, fixes it
     for lo in range(0, n_per_task, batch):
       seeds = seed_base + 1_000_000 * j + np.arange(lo, min(lo + batch, n_per_task))
-      state = env.reset_batch(experts.seed_keys(seeds))
-      obs = env.observe(state)
+      noise = start_noise_rad if env.scene.family != "human_hand" else 0.0
+      state = env.reset_batch(experts.seed_keys(seeds), start_noise_rad=noise)
+      rgb, T_wc, Ks = (np.asarray(x) for x in front(*env.poses(state)))
+      obs = _FrontObs(T_world_cam=T_wc[:, None], K=Ks[:, None], view_mask=np.ones((len(seeds), 1), bool))
       lab = _label(env, state, obs, task, image_size)
-      parts["rgb"].append(np.asarray(obs.rgb, np.uint8))
-      parts["view_mask"].append(np.asarray(obs.view_mask, bool))
+      parts["rgb"].append(rgb[:, None].astype(np.uint8))
+      parts["view_mask"].append(obs.view_mask)
       for k in ("target_px", "target_cam", "objects_cam"):
         parts[k].append(np.asarray(lab[k], np.float32))
       parts["target_mask"].append(np.asarray(lab["target_mask"], bool))

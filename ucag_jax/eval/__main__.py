@@ -61,6 +61,7 @@ def main(argv=None) -> int:
   ap.add_argument("--backend", default=None, choices=("c", "mjx"))
   ap.add_argument("--full", action="store_true")
   ap.add_argument("--episodes", type=int, default=None)
+  ap.add_argument("--tasks", default=None, help="comma-separated task names: only these items of the suites")
   ap.add_argument("--mode", default="learned", choices=("learned", "analytic", "oracle"))
   ap.add_argument("--k", type=int, default=5, help="chunk steps executed before re-planning (learned modes)")
   ap.add_argument("--max-steps", type=int, default=None)
@@ -100,7 +101,11 @@ def main(argv=None) -> int:
     if s.name == "perturb" and not a.full:
       first = items[0].task
       items = tuple(i for i in items if i.task == first)
+    if a.tasks:
+      items = tuple(i for i in items if i.task in a.tasks.split(","))
     work += [(s.name, i) for i in items]
+  if not work:
+    raise SystemExit(f"no suite item matches --suite {a.suite} --tasks {a.tasks}")
   n_own = len(_parts.block(work, *part))
   work = _parts.steal_order(work, *part) if a.claims else _parts.block(work, *part)
   out = a.out or os.path.join("runs", "eval", report.stamp())
