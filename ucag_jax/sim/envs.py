@@ -4,7 +4,8 @@
 (:mod:`ucag_jax.sim.tasks`):
 
 * ``reset(keys (B, 2)) -> EnvState`` — a batch of episodes, layouts sampled
-  by the task, robot at its home pose;
+  by the task, robot at its home pose (``reset_batch(keys, start_noise_rad=σ)``:
+  each arm joint uniform within ±σ of home instead, see :meth:`Env.start_pose`);
 * ``step(state, command_80 (B, 80), mask_80 (B, 80)) -> EnvState`` — one
   control step at ``CONTROL_HZ`` (20 Hz): active slots become position
   targets of their actuators (inactive slots keep the previous target), then
@@ -56,6 +57,8 @@ N_SUBSTEPS = scenes_lib.N_SUBSTEPS
 _CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
                  | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+#: ``fold_in`` tag of the random start pose's key (a stream of its own: the layout keys are unchanged).
+_START_POSE_STREAM = 0x57A27
 
 
 def default_backend() -> str:
@@ -193,6 +196,10 @@ class Env:
     self.slot_act, self.slot_has_act = slot_act, has_act
     self._slot_onehot = np.zeros((layout.COMMAND_DIM, m.nu))
     self._slot_onehot[np.flatnonzero(has_act), slot_act[has_act]] = 1.0
+    # Arm joints that a random start pose moves (not the hands, waist or base).
+    self._jit_cache: dict = {}
+    self._arm_slots = (np.asarray(self.robot.command_mask, bool) & has_act
+                       & layout.command_block_mask(("left_arm", "right_arm")))
     self.ctrl_lo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
     self.ctrl_hi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
     if self.backend == "mjx":
@@ -251,6 +258,35 @@ class Env:
     cam_path = cam_path if self._mocap is not None else jnp.zeros(10)
     return params, qpos, cam_path
 
+  def start_pose(self, key, qpos, ctrl, start_noise_rad: float) -> tuple[jax.Array, jax.Array]:
+    """A random start pose of one environment near home (pure jnp; vmap it).
+
+    Each arm joint (left/right arm command slots; not hands, waist or base) is
+    offset by ``U(-σ, σ)`` rad from ``qpos``, clipped to its joint limits, and
+    its actuator target is set to the new position (the arm holds it, no jump
+    at the first step). The draw uses ``fold_in(key, _START_POSE_STREAM)``, so
+    it is fixed by the episode key and the layout (drawn from ``key`` itself)
+    is the same with and without it.
+
+    Args:
+      key: the episode's PRNG key (as given to ``reset``).
+      qpos: ``(nq,)`` the start positions (home pose, objects placed).
+      ctrl: ``(nu,)`` the start actuator targets (home).
+      start_noise_rad: σ (static float >= 0); 0 returns the inputs.
+
+    Returns:
+      ``qpos (nq,)`` and ``ctrl (nu,)``.
+    """
+    if not start_noise_rad:
+      return qpos, ctrl
+    arm = np.flatnonzero(self._arm_slots)  # static: the arm slots and their qpos addresses
+    u = jax.random.uniform(jax.random.fold_in(key, _START_POSE_STREAM), (layout.COMMAND_DIM,),
+                           minval=-1.0, maxval=1.0)
+    s80 = anchors_lib.state_from_qpos(self.robot, qpos)
+    s80 = jnp.clip(s80 + start_noise_rad * u, jnp.asarray(self.robot.q_lo), jnp.asarray(self.robot.q_hi))
+    qpos = qpos.at[np.asarray(self.robot.slot_qpos_adr)[arm]].set(s80[arm].astype(qpos.dtype))
+    return qpos, self._targets(ctrl, s80, jnp.asarray(self._arm_slots))
+
   def _mocap_at(self, cam_path, t_s, mocap_pos, mocap_quat):
     if self._mocap is None:
       return mocap_pos, mocap_quat
@@ -260,14 +296,16 @@ class Env:
     return mocap_pos.at[self._mocap].set(pos), mocap_quat.at[self._mocap].set(quat)
 
   # ---- MJX backend ---------------------------------------------------------------------------
-  def reset_one(self, key) -> EnvState:
-    """MJX: one environment at its initial state (pure; vmap for batches)."""
+  def reset_one(self, key, start_noise_rad: float = 0.0) -> EnvState:
+    """MJX: one environment at its initial state (pure; vmap for batches).
+
+    ``start_noise_rad`` (static): a random arm start pose, :meth:`start_pose`."""
     mjx = self._mjx
     params, qpos, cam_path = self._initial(key)
     d = mjx.make_data(self.mjx_model)
     mpos, mquat = self._mocap_at(cam_path, jnp.zeros(()), d.mocap_pos, d.mocap_quat)
-    d = d.replace(qpos=qpos, ctrl=jnp.asarray(self.scene.home_ctrl, d.ctrl.dtype),
-                  mocap_pos=mpos, mocap_quat=mquat)
+    qpos, ctrl = self.start_pose(key, qpos, jnp.asarray(self.scene.home_ctrl, d.ctrl.dtype), start_noise_rad)
+    d = d.replace(qpos=qpos, ctrl=ctrl.astype(d.ctrl.dtype), mocap_pos=mpos, mocap_quat=mquat)
     # Poses only (geoms, cameras): step() runs the full forward pass itself, and
     # compiling collision twice would double the start-up time.
     d = mjx.camlight(self.mjx_model, mjx.com_pos(self.mjx_model, mjx.kinematics(self.mjx_model, d)))
@@ -289,13 +327,17 @@ class Env:
                          ever_success=state.ever_success | ok)
 
   # ---- C backend ----------------------------------------------------------------------------
-  def _c_reset(self, keys) -> EnvState:
+  def _c_reset(self, keys, start_noise_rad: float = 0.0) -> EnvState:
     params, qpos, cam_path = jax.vmap(self._initial)(keys)
-    qpos, cam_path = np.asarray(qpos, np.float64), np.asarray(cam_path, np.float64)
     B = qpos.shape[0]
+    ctrl = np.broadcast_to(self.scene.home_ctrl, (B, self.model.nu)).copy()
+    if start_noise_rad:
+      qpos, new = self._start_pose_batch(start_noise_rad)(jnp.asarray(keys), qpos, jnp.asarray(ctrl))
+      arm_act = self.slot_act[self._arm_slots]
+      ctrl[:, arm_act] = np.asarray(new, np.float64)[:, arm_act]  # the others keep their float64 values
+    qpos, cam_path = np.asarray(qpos, np.float64), np.asarray(cam_path, np.float64)
     d = self._scratch
     phys = np.zeros((B, self.nstate))
-    ctrl = np.broadcast_to(self.scene.home_ctrl, (B, self.model.nu)).copy()
     if self.model.nmocap:
       mpos, mquat = (np.asarray(x, np.float64) for x in self._mocap_batch(jnp.asarray(cam_path), jnp.zeros(B)))
     for b in range(B):
@@ -340,10 +382,33 @@ class Env:
     return state.replace(physics=phys, qpos=qpos, ctrl=ctrl, step=state.step + 1, success=ok,
                          ever_success=np.asarray(state.ever_success) | ok)
 
+  def _start_pose_batch(self, start_noise_rad: float):
+    """The jitted, vmapped :meth:`start_pose` at this σ (one compile per σ and env)."""
+    key = ("start_pose", start_noise_rad)
+    if key not in self._jit_cache:
+      self._jit_cache[key] = jax.jit(jax.vmap(lambda k, q, c: self.start_pose(k, q, c, start_noise_rad)))
+    return self._jit_cache[key]
+
+  def _mjx_reset_noisy(self, start_noise_rad: float):
+    """MJX: the jitted, vmapped :meth:`reset_one` at this σ."""
+    key = ("mjx_reset", start_noise_rad)
+    if key not in self._jit_cache:
+      self._jit_cache[key] = jax.jit(jax.vmap(lambda k: self.reset_one(k, start_noise_rad)))
+    return self._jit_cache[key]
+
   # ---- batched API ------------------------------------------------------------------------
-  def reset_batch(self, keys) -> EnvState:
-    """``keys (B, 2)`` → batched :class:`EnvState` on this env's backend."""
-    return self.reset(keys) if self.backend == "mjx" else self._c_reset(keys)
+  def reset_batch(self, keys, start_noise_rad: float = 0.0) -> EnvState:
+    """``keys (B, 2)`` → batched :class:`EnvState` on this env's backend.
+
+    ``start_noise_rad``: each episode's arm starts at a random pose near home
+    (:meth:`start_pose`, fixed by its key); 0 (default): at home.
+    """
+    noise = float(start_noise_rad)
+    if not (np.isfinite(noise) and noise >= 0):
+      raise ValueError(f"start_noise_rad must be a finite number >= 0, got {start_noise_rad}")
+    if self.backend == "mjx":
+      return self.reset(keys) if not noise else self._mjx_reset_noisy(noise)(keys)
+    return self._c_reset(keys, noise)
 
   def step_batch(self, state: EnvState, command_80, mask_80) -> EnvState:
     """One control step of every environment: ``command_80, mask_80 (B, 80)``."""
