@@ -202,6 +202,82 @@ def test_panda_episodes_validate_and_carry_commands(panda_pick):
     assert ep.gripper[0, 0] > 0.9 and ep.gripper[-1, 0] < 0.7  # opened at the start, closed on the cube
 
 
+def test_episodes_store_the_objects_the_instruction_names(panda_pick):
+  env, expert, res = panda_pick
+  episodes, _ = experts.to_episodes(env, res, rgb=False, expert=expert)
+  for ep, b in zip(episodes, range(len(SEEDS))):
+    choice = np.asarray(res.params.choice)[b]
+    assert ep.meta.named_objects == env.task.named_objects(choice)
+    (cube,) = ep.meta.named_objects
+    assert cube.startswith("cube_") and cube.removeprefix("cube_") in ep.meta.instruction
+
+
+def test_robot_gripper_labels_are_the_commanded_gripper_and_translate_back(panda_pick):
+  """γ = the gripper target in force (1 open before the grasp, 0 from the close command on), not
+  the measured opening (~0.5 on the cube); a label chunk through ``translate`` gives back the
+  commanded gripper slot of the command chunk."""
+  from ucag_jax import anchors, translation
+  env, expert, res = panda_pick
+  episodes, _ = experts.to_episodes(env, res, rgb=False, expert=expert)
+  state = env.reset_batch(experts.seed_keys(SEEDS))
+  scripts = expert.scripts(state, env.observe(state))
+  ends, gamma = np.asarray(scripts.phase_end), np.asarray(scripts.gamma)[..., 0]  # (B, P)
+  hand = np.asarray(env.robot.hand_slot[0])
+  for b, ep in enumerate(episodes):
+    k = int(np.argmax(gamma[b] == 0.0))  # the first phase that closes (pick_cube never reopens)
+    assert k > 0 and (gamma[b, k:] == 0).all()
+    close = int(ends[b, k - 1])  # its first step: the command of that step is the closed gripper
+    np.testing.assert_allclose(ep.gripper[:close + 1, 0], 1.0, atol=1e-6)
+    np.testing.assert_allclose(ep.gripper[close + 1:, 0], 0.0, atol=1e-6)
+    measured = res.frames["gripper"][b, :ep.length, 0]
+    assert measured[-1] > 0.2  # the fingers rest on the cube: the opening would not say "closed"
+    np.testing.assert_array_equal(ep.gripper[:, 1], 0.0)  # no second arm
+    for t in (0, close - 5, close, ep.length - 3):
+      g, gmask = anchors.motion_chunk(ep.p0_world, ep.p1_world, ep.R_world, ep.gripper, ep.T_world_cam[:, 0], t,
+                                      arm_valid=ep.arm_valid)
+      cmd, _ = translation.translate(g, (ep.proprio[t], ep.proprio_mask), ep.T_base_cam[t, 0], ep.J[t],
+                                     motion_mask=gmask, robot=env.robot)
+      rows = np.asarray(gmask)[:, 8]  # steps whose γ is labelled (inside the episode)
+      want = ep.command[t:t + layout.HORIZON][:, hand]
+      np.testing.assert_allclose(np.asarray(cmd)[rows][:, hand], want[:rows.sum()], atol=1e-6)
+
+
+def test_random_start_poses_stay_near_home_within_limits_and_keep_the_layout():
+  env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
+  sigma = 0.3
+  keys = experts.seed_keys(SEEDS)
+  home, noisy = env.reset_batch(keys), env.reset_batch(keys, start_noise_rad=sigma)
+  again = env.reset_batch(keys, start_noise_rad=sigma)
+  robot = env.robot
+  arm = np.asarray(robot.command_mask) & layout.command_block_mask(("left_arm",))
+  adr = np.asarray(robot.slot_qpos_adr)[arm]
+  d = np.asarray(noisy.qpos)[:, adr] - np.asarray(home.qpos)[:, adr]
+  assert np.abs(d).max() <= sigma + 1e-9 and np.abs(d).mean() > 0.25 * sigma  # spread over ±σ
+  assert (np.asarray(noisy.qpos)[:, adr] >= np.asarray(robot.q_lo)[arm] - 1e-9).all()
+  assert (np.asarray(noisy.qpos)[:, adr] <= np.asarray(robot.q_hi)[arm] + 1e-9).all()
+  np.testing.assert_array_equal(np.asarray(again.qpos), np.asarray(noisy.qpos))  # by key
+  np.testing.assert_array_equal(np.asarray(noisy.task.object_qpos), np.asarray(home.task.object_qpos))
+  others = np.setdiff1d(np.arange(env.model.nq), adr)
+  np.testing.assert_allclose(np.asarray(noisy.qpos)[:, others], np.asarray(home.qpos)[:, others], atol=1e-9)
+  # The arm's actuator targets are the start pose (it holds it), the gripper's are home's.
+  tgt = np.asarray(scripted.targets_80(env, jnp.asarray(noisy.ctrl)))
+  np.testing.assert_allclose(tgt[:, arm], np.asarray(noisy.qpos)[:, adr], atol=1e-9)
+  np.testing.assert_array_equal(np.asarray(noisy.ctrl)[:, ~np.isin(np.arange(env.model.nu), env.slot_act[arm])],
+                                np.asarray(home.ctrl)[:, ~np.isin(np.arange(env.model.nu), env.slot_act[arm])])
+  with pytest.raises(ValueError, match="start_noise_rad"):
+    env.reset_batch(keys, start_noise_rad=-0.1)
+
+
+def test_the_expert_succeeds_from_random_start_poses(panda_pick):
+  env, expert, clean = panda_pick
+  res = experts.run(env, experts.seed_keys(SEEDS), seeds=SEEDS, expert=expert, start_noise_rad=0.3)
+  assert res.success.all() and res.start_noise_rad == 0.3
+  assert np.abs(res.frames["proprio"][:, 0] - clean.frames["proprio"][:, 0]).max() > 0.1  # not from home
+  # No jump: the first step moves the arm no more than the clean run's first step does (+ slack).
+  step0 = np.abs(res.frames["proprio"][:, 1] - res.frames["proprio"][:, 0]).max()
+  assert step0 < np.abs(clean.frames["proprio"][:, 1] - clean.frames["proprio"][:, 0]).max() + 0.05
+
+
 def test_rollouts_are_deterministic_by_seed(panda_pick):
   env, expert, res = panda_pick
   # Same batch size as the fixture's run: nothing recompiles.
@@ -253,6 +329,19 @@ def test_human_hand_episodes_have_no_commands_and_camera_frame_keypoints(hand_pi
     assert np.all(ep.keypoints_cam[:, :, 2] > 0)  # in front of the egocentric camera
   cam_path = np.asarray(res.frames["T_world_cam"][0, :, 0, :3, 3])
   assert np.ptp(cam_path, axis=0).max() > 1e-3  # the egocentric camera moved
+
+
+def test_human_hand_gripper_label_uses_its_own_open_and_closed_distances(hand_pick):
+  env, expert, res = hand_pick
+  closed_m, open_m = scripted.hand_grip_span_m(env.scene)
+  assert 0.02 < closed_m < 0.06 < open_m < 0.13
+  episodes, _ = experts.to_episodes(env, res, rgb=False, expert=expert)
+  for ep in episodes:
+    kp = expert.keypoints_world(ep.qpos)
+    d = np.linalg.norm(kp[:, 4] - kp[:, 8], axis=-1)
+    np.testing.assert_allclose(ep.gripper[:, 0], np.clip((d - closed_m) / (open_m - closed_m), 0, 1), atol=1e-5)
+    np.testing.assert_array_equal(ep.gripper[:, 0], ep.gripper[:, 1])
+    assert ep.gripper[0, 0] > 0.95 and ep.gripper[:, 0].min() < 0.4  # open at home, closed round the cube
 
 
 def test_human_hand_rgb_only_variant(hand_pick):

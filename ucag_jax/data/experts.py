@@ -48,6 +48,25 @@ path; ``command[t]`` on those slots is then the expert's own command for the
 state it was in, not the noisy target executed. Hand and other slots are not
 perturbed. The human hand has no commands and takes no noise.
 
+Start poses. With ``run(..., start_noise_rad=σ)`` every episode starts from
+a random arm configuration near home (each arm joint uniform within ±σ rad,
+clipped to its limits, its actuator target set to it; fixed by the episode's
+key, the layout unchanged: ``Env.start_pose``), so the state at ``t = 0`` does
+not tell where the arm will go. The plans start from the anchors they are
+given. The human hand has no arm joints and always starts at home.
+
+Gripper labels. ``Episode.gripper`` (γ, 1 open, 0 closed) of a robot is the
+*commanded* gripper: the hand-slot targets in force at each frame (frame 0:
+the start targets; frame ``t >= 1``: ``command[t - 1]``), mapped to [0, 1] by
+the robot's ``hand_open`` / ``hand_closed`` values (``anchors.gripper_openness``)
+— the inverse of what ``ucag_jax.translate`` does with γ, so translating a
+label chunk gives back the commanded gripper slots. (The measured finger
+opening would read γ ≈ 0.5 on a grasped 4 cm cube, which translates to no
+squeeze.) The observation's ``Obs.gripper`` stays the measured opening. The
+human hand's γ is its thumb–index tip distance normalised by that hand's own
+open (fingers straight) and closed (tips nearest) distances
+(:func:`hand_grip_span_m`), so 1 is open and 0 closed as for the robots.
+
 Human hand (domain ``"human"``): no commands (``command`` zeros, every mask
 False), no proprioception, no base (``base_valid`` False) and no Jacobian
 (``J`` zeros, ``J_valid`` False); ``keypoints_cam (T, 21, 3)`` are the 21
@@ -69,6 +88,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ucag_jax import anchors as anchors_lib
 from ucag_jax import embodiments
 from ucag_jax import kinematics
 from ucag_jax import layout
@@ -247,7 +267,8 @@ class Phase:
 
 def script_from_phases(phases: Sequence[Phase], active: Sequence[bool] = (True, False),
                        yaw_target_rad: jax.Array | None = None,
-                       yaw_period_rad: Sequence[float] | None = None, track_p0: bool = False) -> scripted.Script:
+                       yaw_period_rad: Sequence[float] | None = None, track_p0: bool = False,
+                       approach_world: jax.Array | None = None) -> scripted.Script:
   """A :class:`~ucag_jax.sim.scripted.Script` (P = ``len(phases)``) from its phases (one environment).
 
   Args:
@@ -258,6 +279,11 @@ def script_from_phases(phases: Sequence[Phase], active: Sequence[bool] = (True, 
     yaw_period_rad: ``(2,)`` static symmetry period of those yaws (see
       :class:`~ucag_jax.sim.scripted.Script`); default: square footprints.
     track_p0: static, human hand only: the targets are for the wrist p0.
+    approach_world: ``(3,)`` one direction (world) every manipulator frame's
+      approach axis (z, p0 → p1) turns towards in every phase
+      (``Script.approach_world``; e.g. straight down for a top grasp, so a
+      gripper that starts tilted comes upright); None: the frames keep
+      their approach.
   """
   if not phases:
     raise ValueError("a plan needs at least one phase")
@@ -275,8 +301,14 @@ def script_from_phases(phases: Sequence[Phase], active: Sequence[bool] = (True, 
   target = jnp.stack(targets)
   dtype = target.dtype
   yaw = jnp.zeros(2, dtype) if yaw_target_rad is None else jnp.asarray(yaw_target_rad, dtype)
+  approach = None
+  if approach_world is not None:
+    a = jnp.asarray(approach_world, dtype)
+    if a.shape != (3,):
+      raise ValueError(f"approach_world must have shape (3,), got {a.shape}")
+    approach = jnp.broadcast_to(a, (len(phases), 2, 3))
   return scripted.Script(
-      target_world=target, gamma=jnp.stack(gammas),
+      target_world=target, gamma=jnp.stack(gammas), approach_world=approach,
       phase_end=jnp.asarray(np.cumsum([int(p.steps) for p in phases]), jnp.int32),
       active=jnp.asarray(np.asarray(active, bool)), yaw_target_rad=yaw,
       align=jnp.asarray(np.array([p.align for p in phases], bool)),
@@ -338,6 +370,10 @@ class Expert:
     emb = embodiments.get(self.embodiment)
     self.arm_valid = np.arange(2) < len(emb.manipulators)
     self._kp = None
+    self.grip_span_m = scripted.hand_grip_span_m(self.scene) if self.is_hand else None
+    if not self.is_hand:
+      robot = env.robot
+      self._openness = jax.jit(jax.vmap(lambda s80: anchors_lib.gripper_openness(robot, s80)))
     if emb.keypoint_sites:
       chain = kinematics.chain_from_model(self.scene.model, [self.scene.robot_prefix + k for k in emb.keypoint_sites])
       self._kp = jax.jit(jax.vmap(lambda q: kinematics.fk(chain, q[chain.qpos_adr])[0]))
@@ -402,6 +438,20 @@ class Expert:
     """One control step of every environment; returns the next ``EnvState``."""
     return self.controller.step(scripts, state, obs, t)
 
+  def commanded_gripper(self, targets_80: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` γ of robot joint targets ``(N, 80)``: each manipulator's hand slots mapped to
+    [0, 1] by its ``hand_open`` / ``hand_closed`` (the inverse of ``translate``'s γ map)."""
+    if self.is_hand:
+      raise ValueError("the human hand has no command slots; use hand_gripper")
+    return np.asarray(self._openness(jnp.asarray(targets_80)))
+
+  def hand_gripper(self, keypoints_world: np.ndarray) -> np.ndarray:
+    """``(N,)`` γ of the human hand from its keypoints ``(N, 21, 3)``: the thumb–index tip
+    distance normalised by this hand's own closed / open distances (:func:`scripted.hand_grip_span_m`)."""
+    closed_m, open_m = self.grip_span_m
+    d = np.linalg.norm(keypoints_world[:, 4] - keypoints_world[:, 8], axis=-1)
+    return np.clip((d - closed_m) / (open_m - closed_m), 0.0, 1.0)
+
   def keypoints_world(self, qpos: np.ndarray) -> np.ndarray:
     """``(N, 21, 3)`` the hand's MediaPipe keypoints (world, m) from ``qpos (N, nq)``; human hand only."""
     if self._kp is None:
@@ -445,6 +495,7 @@ class ExpertRun:
       stepped after that episode had ended (the batch runs in lockstep) and
       are not part of it.
     action_noise_rad: the σ the run's arm targets were perturbed with (0: none).
+    start_noise_rad: the σ of the run's random arm start poses (0: home).
   """
 
   embodiment: str
@@ -456,6 +507,7 @@ class ExpertRun:
   params: object
   frames: dict | None = None
   action_noise_rad: float = 0.0
+  start_noise_rad: float = 0.0
 
   @property
   def n_steps(self) -> np.ndarray:
@@ -473,7 +525,8 @@ def seed_keys(seeds: Sequence[int]) -> np.ndarray:
 
 
 def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, expert: Expert | None = None,
-        settle_steps: int | None = None, action_noise_rad: float = 0.0) -> ExpertRun:
+        settle_steps: int | None = None, action_noise_rad: float = 0.0,
+        start_noise_rad: float = 0.0) -> ExpertRun:
   """Roll a batch of expert episodes to their ends (see the module docstring).
 
   Args:
@@ -487,6 +540,8 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
     settle_steps: default the expert's.
     action_noise_rad: σ of the noise added to the executed arm targets
       (module docstring, "Noise injection"); 0 (default): none.
+    start_noise_rad: σ of the random arm start pose (module docstring, "Start
+      poses"); 0 (default): every episode starts at home.
   """
   if not (np.isfinite(action_noise_rad) and action_noise_rad >= 0):
     raise ValueError(f"action_noise_rad must be a finite number >= 0, got {action_noise_rad}")
@@ -497,7 +552,7 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
   seeds = np.full(B, -1, np.int64) if seeds is None else np.asarray(seeds, np.int64)
   if seeds.shape != (B,):
     raise ValueError(f"seeds must have shape ({B},), got {seeds.shape}")
-  state = env.reset_batch(keys)
+  state = env.reset_batch(keys, start_noise_rad=start_noise_rad)
   obs = env.observe(state)
   scripts = expert.scripts(state, obs)
   p1_start, R_start = expert.controller.anchors(state, obs)[1], jnp.asarray(obs.R_world)  # what the plan saw
@@ -559,7 +614,8 @@ def run(env, keys, record: bool = True, *, seeds: Sequence[int] | None = None, e
   params = jax.tree_util.tree_map(np.asarray, state.task)
   return ExpertRun(embodiment=expert.embodiment, task=expert.task.name, success=success, n_frames=n_frames,
                    success_step=success_step, seeds=seeds, params=params, frames=frames,
-                   action_noise_rad=float(action_noise_rad) if noisy else 0.0)
+                   action_noise_rad=float(action_noise_rad) if noisy else 0.0,
+                   start_noise_rad=float(start_noise_rad) if not expert.controller.is_hand else 0.0)
 
 
 def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True, paraphrase: int = 0,
@@ -589,6 +645,15 @@ def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True,
   fr = result.frames
   arm_valid = np.arange(2) < len(emb.manipulators)
   cmd_mask = np.zeros(layout.COMMAND_DIM, bool) if is_hand else np.asarray(env.robot.command_mask, bool)
+  B, T_max = fr["qpos"].shape[:2]
+  if is_hand:  # the whole batch at once: one compile per run shape, not one per episode length
+    kp_all = expert.keypoints_world(fr["qpos"].reshape(B * T_max, -1)).reshape(B, T_max, 21, 3)
+    grip_all = expert.hand_gripper(kp_all.reshape(B * T_max, 21, 3)).reshape(B, T_max)
+  else:  # γ of the targets in force at each frame (module docstring, "Gripper labels")
+    in_force = fr["ctrl_80"].copy()
+    if "label_80" in fr:  # noise-injected: the expert's commands (the hand slots carry no noise anyway)
+      in_force[:, 1:] = fr["label_80"]
+    grip_all = expert.commanded_gripper(in_force.reshape(B * T_max, -1)).reshape(B, T_max, 2) * arm_valid
   episodes = []
   for b in np.flatnonzero(result.success):
     T = int(result.n_frames[b])
@@ -609,9 +674,10 @@ def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True,
       ctrl80 = get("ctrl_80").astype(np.float32)
       command = np.concatenate([ctrl80[1:], ctrl80[-1:]], axis=0)
     extra = {}
+    gripper = grip_all[b, :T] if not is_hand else np.repeat(grip_all[b, :T, None], 2, axis=1)  # rows as in Obs
     if is_hand:
       command = np.zeros_like(command)
-      kp_w = expert.keypoints_world(get("qpos"))  # (T, 21, 3)
+      kp_w = kp_all[b, :T]  # (T, 21, 3)
       T_cw = np.linalg.inv(T_wc[:, 0].astype(np.float64))  # view 0: world -> camera
       kp_c = np.einsum("tij,tkj->tki", T_cw[:, :3, :3], kp_w) + T_cw[:, None, :3, 3]
       K0 = get("K")[:, 0].astype(np.float64)
@@ -622,14 +688,15 @@ def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True,
     meta = schema.EpisodeMeta(
         embodiment=scene.embodiment, domain=domain, task=task.name, instruction=instruction, paraphrases=others,
         source="sim", fps=float(envs.CONTROL_HZ), camera_names=tuple(scene.cameras), camera_moves=moves, success=True,
-        seed=int(result.seeds[b]), image_size=int(env.image_size))
+        seed=int(result.seeds[b]), image_size=int(env.image_size),
+        named_objects=tuple(task.named_objects(np.asarray(params.choice))))
     ep = schema.Episode(
         meta=meta,
         proprio=np.zeros((T, layout.COMMAND_DIM), np.float32) if is_hand else get("proprio").astype(np.float32),
         proprio_mask=np.zeros(layout.COMMAND_DIM, bool) if is_hand else np.asarray(env.robot.command_mask, bool),
         command=command, command_mask=cmd_mask,
         p0_world=get("p0_world").astype(np.float32), p1_world=get("p1_world").astype(np.float32),
-        R_world=get("R_world").astype(np.float32), gripper=get("gripper").astype(np.float32),
+        R_world=get("R_world").astype(np.float32), gripper=gripper.astype(np.float32),
         arm_valid=arm_valid.copy(), channel_valid=channel, T_world_cam=T_wc,
         T_base_cam=get("T_base_cam").astype(np.float32), base_valid=np.asarray(not is_hand),
         K=get("K").astype(np.float32), view_valid=get("view_mask").astype(bool),

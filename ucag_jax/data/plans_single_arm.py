@@ -36,6 +36,10 @@ from ucag_jax.sim import scripted
 from ucag_jax.sim import tasks
 
 _UP = jnp.array([0.0, 0.0, 1.0])
+# The panda's approach axis (p0 -> p1) in every phase: straight down. At home it already is; from a
+# random start pose (experts.run's start_noise_rad) the gripper comes upright before it reaches the
+# object instead of keeping its start tilt (up to ~45 deg at 0.3 rad per joint: the grasp then misses).
+_P_APPROACH = jnp.array([0.0, 0.0, -1.0])
 # The task's choice indices refer to these (tasks.py defines their order).
 _CUBES = tasks._SA_CUBES
 _PLATES = tasks._SA_PLATES
@@ -129,7 +133,8 @@ def _panda_cube_script(phases, scene, qpos, cube_choice, R_world):
 
   score = jnp.minimum(jax.vmap(clearance)(cands), 0.02) - 1e-3 * turn
   yaw = cands[jnp.argmax(score)]
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw), yaw_period_rad=(np.pi, np.pi))
+  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw), yaw_period_rad=(np.pi, np.pi),
+                                    approach_world=_P_APPROACH)
 
 
 @experts.register("pick_cube", "single_arm")
@@ -144,7 +149,8 @@ def panda_pick_bread(scene, task, params, p1_world, R_world, qpos):
   pos, yaw = experts.object_pose(scene, qpos, "bread")
   phases = _panda_pick(pos) + [Phase(_up(pos, _P_LIFT_M), 0.0, 30, max_step_m=_P_SLOW_M)]
   # Close across the loaf: the gripper's x axis along the bread's y axis (mod pi).
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw + np.pi / 2), yaw_period_rad=(np.pi, np.pi))
+  return experts.script_from_phases(phases, yaw_target_rad=_yaws(yaw + np.pi / 2), yaw_period_rad=(np.pi, np.pi),
+                                    approach_world=_P_APPROACH)
 
 
 def _rest_z(scene, obj: str, support_top_z):
@@ -200,7 +206,8 @@ def panda_push_cube(scene, task, params, p1_world, R_world, qpos):
   # Sweep with both fingers side by side across the push (closing axis along world x), a
   # little open: the cube's near face (or corner) sits in the notch between them and is
   # pushed without turning away.
-  return experts.script_from_phases(phases, yaw_target_rad=_yaws(jnp.asarray(0.0)), yaw_period_rad=(np.pi, np.pi))
+  return experts.script_from_phases(phases, yaw_target_rad=_yaws(jnp.asarray(0.0)), yaw_period_rad=(np.pi, np.pi),
+                                    approach_world=_P_APPROACH)
 
 
 # ---- human hand ----------------------------------------------------------------------------------------------

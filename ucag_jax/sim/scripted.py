@@ -452,6 +452,30 @@ _HAND_CURL = {"thumb_cmc_flex": 0.2, "thumb_mcp": 0.24, "thumb_ip": 0.24,
                  for j, v in (("mcp_flex", 1.2), ("pip", 1.4), ("dip", 1.0))}}
 
 
+def hand_grip_span_m(scene, n: int = 41) -> tuple[float, float]:
+  """The human hand's own ``(closed_m, open_m)`` thumb–index tip distances (host side).
+
+  ``open_m``: fingers straight (the home pose, γ = 1); ``closed_m``: the
+  nearest the tips come as the flexion joints curl from straight to
+  :data:`_HAND_CURL` (γ = 0) in ``n`` even steps — the distance is not
+  monotonic in the curl (fully curled, the index tip passes the thumb's),
+  so the minimum, not the end, is "closed". γ labels of the hand normalise
+  by these (the tips of this hand cannot meet: ``closed_m`` is ~4 cm).
+  """
+  m = scene.model
+  d = mujoco.MjData(m)
+  sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, scene.robot_prefix + k) for k in ("kp04", "kp08")]
+  adr = [scene.robot_joint_qpos_adr(j) for j in _HAND_CURL]
+  curl = np.array(list(_HAND_CURL.values()))
+  dist = []
+  for c in np.linspace(0.0, 1.0, n):
+    d.qpos[:] = scene.home_qpos
+    d.qpos[adr] = c * curl
+    mujoco.mj_kinematics(m, d)
+    dist.append(float(np.linalg.norm(d.site_xpos[sites[0]] - d.site_xpos[sites[1]])))
+  return min(dist), dist[0]
+
+
 @_pytree.dataclass
 class HandActuators:
   """The human hand's actuators (``human_hand`` scene) and its anchor sites.
