@@ -27,7 +27,7 @@ DOMAINS = ("single_arm", "bimanual", "human")
 def tiny_cfg(**overrides) -> config_lib.PolicyConfig:
   """Width 32, one main layer, 32×32 views with 8×8 patches."""
   kw = dict(width=32, depth=1, n_heads=2, text_layers=1, patch_size=8, image_size=S, n_views=K,
-            action_width=32, action_heads=8, action_layers=2, aux_heads=2)
+            action_width=32, action_heads=8, action_layers=2, aux_heads=2, prior="none")
   kw.update(overrides)
   return config_lib.get_config("tiny", **kw)
 

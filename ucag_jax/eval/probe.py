@@ -21,6 +21,7 @@ Shapes: N episodes, B batch, H horizon, O scene objects.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Sequence
 
 import jax
@@ -42,11 +43,18 @@ def _plain_loader_config(cfg, batch_size: int) -> loader_lib.LoaderConfig:
                                  view_aug_prob=0.0, shift_px=0, decision_prob=0.0, decision_weight=1.0, min_length=1)
 
 
+@functools.lru_cache(maxsize=16)
+def _apply(cfg, stage: int):
+  """A jitted ``policy_apply`` per (config, stage), shared by repeated probes (training-time evaluation)."""
+  return jax.jit(lambda p, b: model_lib.policy_apply(p, b, cfg, stage=stage))
+
+
 def grounding_report(params, cfg, embodiments: Sequence[str], n_per_task: int = 50, batch_size: int = 64,
                      seed_base: int = grounding.HELDOUT_SEED_BASE) -> dict:
   """``{embodiment: {"all": score, task: score, ...}}`` of the grounding head on held-out renders
-  (:func:`ucag_jax.data.grounding.score`)."""
-  pred = jax.jit(lambda p, b: model_lib.policy_apply(p, b, cfg, stage=0)["ground_pred"])
+  (:func:`ucag_jax.data.grounding.score`; the renders are cached on disk after the first call)."""
+  apply0 = _apply(cfg, 0)
+  pred = lambda p, b: apply0(p, b)["ground_pred"]  # noqa: E731
   out = {}
   for emb in embodiments:
     gs = grounding.render_set(emb, n_per_task, seed_base=seed_base, image_size=cfg.image_size, verbose=False)
@@ -121,7 +129,7 @@ def motion_report(params, cfg, episodes: Sequence[schema.Episode], train_episode
   ld = loader_lib.Loader(loader_lib.index_episodes(eps, lcfg), lcfg, seed=seed)
   rng = np.random.default_rng(seed)
   batch = ld.make_batch([(ep, min(t, ep.length - 1)) for ep in eps], rng)
-  run = jax.jit(lambda p, b: model_lib.policy_apply(p, b, cfg, stage=1))
+  run = _apply(cfg, 1)
   out = run(params, batch)
   end = _end_index(batch.g_mask)
   rows = np.arange(N)

@@ -162,8 +162,9 @@ class PolicyConfig:
 
 
 CONFIGS: dict[str, PolicyConfig] = {
-    # CPU default: ~1.5 M parameters, 64×64 views with 8×8 patches.
-    "tiny": PolicyConfig(name="tiny"),
+    # CPU default: the conv backbone (16/32 channels, 32 keypoints a view, 64×64 views) and the
+    # analytic prior under the learned translator (it needs few stage-2 updates to be usable).
+    "tiny": PolicyConfig(name="tiny", prior="analytic"),
     # GPU: 7.8 M parameters (15.5 MB as bfloat16, one shippable file), 64×64 views like the
     # default data, 8×8 patches, a 5-layer 256-wide ViT and a 192-wide translator; bf16 compute.
     "base": PolicyConfig(name="base", width=256, conv_channels=(64, 128), n_keypoints=64, text_width=128,

@@ -182,8 +182,11 @@ class FitConfig:
   progress: bool = True
   tensorboard: bool = True
   time_limit_s: float = 0.0
+  eval_every: int = 0
 
   def __post_init__(self):
+    if self.eval_every < 0:
+      raise ValueError(f"FitConfig: eval_every must be >= 0 (0: never), got {self.eval_every}")
     if self.time_limit_s < 0:
       raise ValueError(f"FitConfig: time_limit_s must be >= 0 (0: no limit), got {self.time_limit_s}")
     if self.steps < 0 or self.log_every < 1 or self.ckpt_every < 0 or self.keep < 1 or self.max_bad_steps < 1:
@@ -306,6 +309,41 @@ class _Logger:
       self.tb.close()
 
 
+class _HeldoutLog:
+  """``<run_dir>/heldout.csv``: one row per evaluation (columns fixed by the first row; a resumed
+  run keeps the rows up to its start step)."""
+
+  def __init__(self, run_dir: str, start_step: int):
+    self.path = os.path.join(run_dir, "heldout.csv")
+    self.active = jax.process_index() == 0
+    self.fields = None
+    if self.active and os.path.exists(self.path):
+      with open(self.path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("step", "").isdigit() and int(r["step"]) <= start_step]
+      if rows:
+        self.fields = list(rows[0].keys())
+        with open(self.path, "w", newline="") as f:
+          w = csv.DictWriter(f, self.fields)
+          w.writeheader()
+          w.writerows(rows)
+      else:
+        os.remove(self.path)
+
+  def write(self, step: int, row: Mapping[str, float]):
+    if not self.active:
+      return
+    row = {"step": step, **row}
+    new = not os.path.exists(self.path)
+    if self.fields is None or new:
+      self.fields = list(row)
+    os.makedirs(os.path.dirname(self.path), exist_ok=True)
+    with open(self.path, "a", newline="") as f:
+      w = csv.DictWriter(f, self.fields, extrasaction="ignore", restval="")
+      if new:
+        w.writeheader()
+      w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+
+
 def _window_means(window: list[dict[str, float]]) -> dict[str, float]:
   """Mean of each metric over the logging window; a metric ``m`` with a ``count_m`` is weighted by it
   (per-domain losses of batches without that domain do not dilute the mean; no samples → NaN)."""
@@ -327,8 +365,13 @@ def _scalar_metrics(m: Mapping[str, Any]) -> dict[str, float]:
 def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, loader: Any,
         cfg: FitConfig, *, key: jax.Array, trainable: Any = None,
         lr_schedules: Optional[Mapping[str, optax.Schedule]] = None,
-        mesh: Optional[jax.sharding.Mesh] = None, config: Any = None) -> FitResult:
+        mesh: Optional[jax.sharding.Mesh] = None, config: Any = None,
+        eval_fn: Optional[Callable[[Any], Mapping[str, float]]] = None) -> FitResult:
   """Train ``params`` on ``loader.batch(step)`` until step ``cfg.steps``; resume if a checkpoint exists.
+
+  With ``eval_fn`` (``params -> {name: float}``, e.g. held-out metrics) and
+  ``cfg.eval_every``, it runs every that many steps and at the end; its rows
+  go to ``<run_dir>/heldout.csv`` (and TensorBoard under ``heldout/``).
 
   Args:
     loss_fn: ``(params, batch, key) -> (loss, metrics)``.
@@ -418,6 +461,16 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
       window.clear()
       t_window, n_window = time.time(), 0
 
+  heldout = _HeldoutLog(run_dir, start) if eval_fn is not None and cfg.eval_every else None
+
+  def evaluate(st: TrainState, done: int):
+    if heldout is None:
+      return
+    m = {k: float(v) for k, v in eval_fn(shard_lib.to_host(st.params)).items()}
+    heldout.write(done, m)
+    print(f"[train] {cfg.name} step {done} held-out: "
+          + ", ".join(f"{k} {v:.4g}" for k, v in m.items()), file=sys.stderr, flush=True)
+
   t_start = time.time()
   stopped_early = False
   try:
@@ -429,6 +482,8 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
         consume(*pending)
       pending = (i, metrics, bsize)
       done = i + 1
+      if heldout is not None and done % cfg.eval_every == 0 and done != cfg.steps:
+        evaluate(state, done)
       if cfg.ckpt_every and done % cfg.ckpt_every == 0 and done != cfg.steps:
         consume(*pending)
         pending = None
@@ -442,6 +497,8 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
       consume(*pending)
       pending = None
     last_ckpt = save(state)
+    if not stopped_early:
+      evaluate(state, int(shard_lib.to_host(state.step)))
   finally:
     progress.close()
     logger.close()

@@ -10,7 +10,7 @@ One :class:`OptimConfig` builds the optax transformation for one stage:
 * a linear warmup to the peak rate, then cosine decay to ``end_lr`` = 5e-7 at
   ``total_steps`` (constant afterwards);
 * two learning-rate groups: ``"backbone"`` (top-level parameter keys
-  ``backbone``, ``motion_head``, ``aux_head``: the VLM side, paper 1e-5) and
+  ``backbone``, ``motion_head``, ``aux_head``, ``ground_head``: the VLM side, paper 1e-5) and
   ``"action"`` (``action_head``: the translator, paper 1e-4);
 * ``optax.set_to_zero()`` for every parameter whose top-level key the stage
   does not train (label ``"frozen"``): exactly zero updates, no Adam moments.
@@ -44,7 +44,7 @@ LR_GROUPS = ("backbone", "action")
 FROZEN = "frozen"
 #: Top-level policy parameter key → learning-rate group.
 MODULE_GROUP = {"backbone": "backbone", "motion_head": "backbone", "aux_head": "backbone",
-                "action_head": "action"}
+                "ground_head": "backbone", "action_head": "action"}
 
 GroupFn = Callable[[str], str]
 

@@ -95,6 +95,17 @@ class TrainConfig:
       from a fresh init (the ablation).
     ground_embodiments, ground_layouts: stage 0's renders: embodiments, and
       fresh layouts per task of each.
+    eval_every: held-out evaluation every this many steps and at the end
+      (0: none), written to ``<run_dir>/heldout.csv``: the grounding head on
+      ``heldout_renders`` fresh layouts per task of each of
+      ``ground_embodiments``; from stage 1 on also the motion head at t = 0 on
+      ``heldout_episodes`` expert episodes of ``heldout_task`` (``EMB:TASK``;
+      :mod:`ucag_jax.eval.probe`). Seeds no training data uses.
+    init_from: a checkpoint (file or stage directory) whose parameters start
+      this stage instead of the previous stage's: every leaf with the same path
+      and shape is copied, the rest keep the fresh init (both counted in the
+      log). E.g. continue the shipped checkpoint, or start a variant from
+      another variant's stage 0.
     seed: data order and init.
     log_every, ckpt_every, keep: logging / checkpointing (``loop.FitConfig``).
     data_workers: loader processes building batches ahead
@@ -124,6 +135,11 @@ class TrainConfig:
   grounding: bool = True
   ground_embodiments: tuple = ("panda", "aloha", "gr1")
   ground_layouts: int = 600
+  init_from: str = ""
+  eval_every: int = 250
+  heldout_renders: int = 20
+  heldout_task: str = "panda:pick_cube"
+  heldout_episodes: int = 8
   seed: int = 0
   log_every: int = 10
   ckpt_every: int = 200
@@ -221,7 +237,7 @@ def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
 #: Fields that must match to resume an unfinished run (the rest may change).
 _RESUME_KEYS = ("stage", "config", "steps", "lr_backbone", "lr_action", "warmup_steps", "batch_size",
                 "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "ground_weight", "grounding",
-                "ground_embodiments", "ground_layouts", "seed", "policy", "data", "data_root")
+                "ground_embodiments", "ground_layouts", "init_from", "seed", "policy", "data", "data_root")
 
 
 def _say(msg: str) -> None:
@@ -307,6 +323,8 @@ def _initial_params(cfg: TrainConfig, pcfg):
   """Fresh params (stage 1) or stage N−1's, training it first if needed; ``cfg`` unresolved."""
   from ucag_jax.policy import model as model_lib  # noqa: PLC0415
   params = model_lib.init_policy(jax.random.PRNGKey(cfg.seed), pcfg)
+  if cfg.init_from:
+    return graft(params, cfg.init_from), cfg.init_from
   if cfg.stage == 0 or (cfg.stage == 1 and not cfg.grounding):
     return params, None
   prev = cfg.for_stage(cfg.stage - 1)  # the user's overrides, stage N−1's own defaults
@@ -322,6 +340,26 @@ def _initial_params(cfg: TrainConfig, pcfg):
                         hint=f"run `make train STAGE={prev.stage}` first")
   _say(f"stage {cfg.stage} starts from {path} (step {ck.step})")
   return ck.params, path
+
+
+def graft(params, path: str):
+  """``params`` with every leaf that ``path``'s checkpoint has at the same path and shape copied in."""
+  src = ckpt_lib.restore(path, hint="init_from= names a checkpoint file or a stage directory").params
+  flat_src = {jax.tree_util.keystr(k): v for k, v in jax.tree_util.tree_flatten_with_path(src)[0]}
+  leaves, treedef = jax.tree_util.tree_flatten_with_path(params)
+  out, copied, kept = [], 0, []
+  for k, v in leaves:
+    name = jax.tree_util.keystr(k)
+    s = flat_src.get(name)
+    if s is not None and tuple(np.shape(s)) == tuple(np.shape(v)):
+      out.append(jax.numpy.asarray(s, v.dtype))
+      copied += 1
+    else:
+      out.append(v)
+      kept.append(name)
+  _say(f"init_from {path}: {copied} of {len(leaves)} parameter arrays copied; fresh: "
+       + (", ".join(kept[:8]) + (f" and {len(kept) - 8} more" if len(kept) > 8 else "") if kept else "none"))
+  return jax.tree_util.tree_unflatten(treedef, out)
 
 
 def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, tensorboard: bool = True,
@@ -385,7 +423,8 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   ocfg = c.optim_config()
   fcfg = loop.FitConfig(name=f"stage{c.stage}", steps=c.steps, run_root=c.run_root, log_every=c.log_every,
                         ckpt_every=c.ckpt_every, keep=c.keep, progress=progress, tensorboard=tensorboard,
-                        time_limit_s=c.time_limit_s)
+                        time_limit_s=c.time_limit_s, eval_every=c.eval_every)
+  eval_fn = heldout_eval(c, pcfg, loader) if c.eval_every and c.stage != 2 else None
   n_dev = jax.device_count()
   _say(f"stage {c.stage} ({c.config}): trains {', '.join(groups)} for {c.steps} steps, batch "
        f"{c.batch_size} over {n_dev} device(s), lr backbone {c.lr_backbone:g} / action {c.lr_action:g}, "
@@ -395,7 +434,7 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   try:
     res = loop.fit(_loss_fn(c, pcfg), params, ocfg.create(params, groups), loader, fcfg,
                    key=jax.random.PRNGKey(c.seed + 1), trainable=optim.trainable_mask(params, groups),
-                   lr_schedules=ocfg.schedules(), config=config)
+                   lr_schedules=ocfg.schedules(), config=config, eval_fn=eval_fn)
   finally:
     if hasattr(loader, "close"):
       loader.close()
@@ -422,6 +461,38 @@ def grounding_loader(c: TrainConfig, pcfg):
   return grounding.GroundLoader(sets, c.batch_size, n_views=pcfg.n_views, seed=c.seed,
                                 colour_jitter=float(d.get("colour_jitter", 0.1)),
                                 shift_px=int(d.get("shift_px", 3)), text_len=pcfg.text_len)
+
+
+def heldout_eval(c: TrainConfig, pcfg, loader):
+  """``params -> {metric: value}``: the held-out probes of :attr:`TrainConfig.eval_every`."""
+  from ucag_jax.eval import probe  # noqa: PLC0415
+  embs = tuple(c.ground_embodiments)
+  eps, train = [], []
+  if c.stage in (1, 3) and c.heldout_task and c.heldout_episodes >= 2:
+    emb, task = c.heldout_task.split(":")
+    _say(f"held-out probe: {c.heldout_episodes} expert episodes of {emb} {task} (seeds from "
+         f"{probe.HELDOUT_EPISODE_SEED}) and {c.heldout_renders} renders per task of {', '.join(embs)}")
+    eps = probe.heldout_episodes(emb, task, c.heldout_episodes, image_size=pcfg.image_size)
+    index = getattr(loader, "index", None)
+    if index is not None:
+      mine = [e for e in index.entries if e.embodiment == emb and e.task == task][:64]
+      train = [e.read() for e in mine]
+
+  def fn(params):
+    out = {}
+    for emb, rep in probe.grounding_report(params, pcfg, embs, n_per_task=c.heldout_renders).items():
+      out[f"ground_err_cm/{emb}"] = 100 * rep["all"]["err_m_mean"]
+      out[f"ground_within_2cm/{emb}"] = rep["all"]["within_2cm"]
+      out[f"ground_right_object/{emb}"] = rep["all"]["right_object"]
+    if len(eps) >= 2:
+      m = probe.motion_report(params, pcfg, eps, train, t=0)
+      out.update({"t0_err_cm": 100 * m["err_m"], "t0_mean_baseline_cm": 100 * m["err_mean_baseline_m"],
+                  "t0_nn_baseline_cm": 100 * m["err_nn_baseline_m"], "named_rate": m["named_rate"],
+                  "move_image_cm": 100 * m["move_image_m"], "move_text_cm": 100 * m["move_text_m"],
+                  "move_proprio_cm": 100 * m["move_proprio_m"]})
+    return out
+
+  return fn
 
 
 def plot_loss(run_dir: str) -> Optional[str]:
@@ -451,6 +522,36 @@ def plot_loss(run_dir: str) -> Optional[str]:
     ax.set_title(f"{os.path.basename(os.path.normpath(run_dir))}: {title}")
     ax.legend(fontsize=7)
   path = os.path.join(run_dir, "loss.png")
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+  _plot_heldout(run_dir, plt)
+  return path
+
+
+def _plot_heldout(run_dir: str, plt) -> Optional[str]:
+  """``<run_dir>/heldout.png`` from ``heldout.csv``: errors (cm) and rates against steps."""
+  import csv  # noqa: PLC0415
+  src = os.path.join(run_dir, "heldout.csv")
+  if not os.path.exists(src):
+    return None
+  with open(src, newline="") as f:
+    rows = list(csv.DictReader(f))
+  if not rows:
+    return None
+  step = np.array([float(r["step"]) for r in rows])
+  cols = [k for k in rows[0] if k != "step"]
+  num = lambda k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows])  # noqa: E731
+  fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+  for k in cols:
+    ax = axes[0] if ("_cm" in k) else axes[1]
+    ax.plot(step, num(k), marker="o", label=k)
+  axes[0].set_title("held-out errors (cm)")
+  axes[1].set_title("held-out rates")
+  for ax in axes:
+    ax.set_xlabel("step")
+    ax.legend(fontsize=7)
+  path = os.path.join(run_dir, "heldout.png")
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
