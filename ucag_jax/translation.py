@@ -312,17 +312,18 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
     return _cho_solve(L, rhs[..., None])[..., 0]
 
   y = jax.lax.cond(shared, shared_mask, per_step, None)  # (H, 14)
-  du = (y @ A) * (sx / c)  # (H, 80)
-
-  # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution.
+  # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution. Both are linear in
+  # per-step coefficients, so one small product gives u - state for every slot: the joint rows
+  # y A' (sx / c), and per arm [γ valid] (closed - state) + [γ valid] γ (open - closed) on its hand slots.
   gam_ok = marm[..., 8]  # (H, 2)
   gam = jnp.where(gam_ok, jnp.clip(arms[..., 8], 0.0, 1.0), 0.0)
-  gam_slot = jnp.where(hand_slot[0], gam[:, 0:1], jnp.where(hand_slot[1], gam[:, 1:2], 0.0))  # (H, 80)
-  hand_cmd = hand_closed + gam_slot * (hand_open - hand_closed)
-  use_hand = (hand_slot[0] & gam_ok[:, 0:1]) | (hand_slot[1] & gam_ok[:, 1:2])
-  u = jnp.where(use_hand, hand_cmd, state + du)
+  hs = hand_slot.astype(dtype)  # (2, 80)
+  coef = jnp.concatenate([y * (sx / c), gam_ok.astype(dtype), gam], axis=1)  # (H, 18)
+  basis = jnp.concatenate([A, hs * (hand_closed - state), hs * (hand_open - hand_closed)], axis=0)  # (18, 80)
+  u = state + coef @ basis
   u = jnp.where(jnp.any(mmask, axis=1, keepdims=True), u, state)  # a fully masked step holds the state
-  if robot is not None and clamp_to_limits:
-    u = jnp.clip(u, robot.q_lo, robot.q_hi)
+  # Limits and the slot mask in one clip: masked slots are clipped to [0, 0].
+  lo = jnp.where(smask, robot.q_lo if robot is not None and clamp_to_limits else -jnp.inf, 0.0)
+  hi = jnp.where(smask, robot.q_hi if robot is not None and clamp_to_limits else jnp.inf, 0.0)
   mask = jnp.broadcast_to(smask, u.shape)
-  return jnp.where(mask, u, 0.0).astype(dtype), mask
+  return jnp.clip(u, lo.astype(dtype), hi.astype(dtype)), mask
