@@ -7,8 +7,9 @@ measures anchor-site FK + Jacobian evaluations per second at batch sizes
 over samples: the natural single-threaded baseline), and the ratio. Then
 ``translate``: the latency of one jitted call (H = 30, gr1) before issue 17
 (``_translate_before``, the old implementation kept here verbatim) and after,
-interleaved in one process so both see the same load (best window of 200
-calls, and the mean protocol of the FK table), and batched calls per second.
+interleaved in one process so both see the same load (best and median of
+many 20-call windows: on a shared CPU the best window approaches the unloaded
+latency), and batched calls per second.
 
     python experiments/bench_geometry.py [--max-batch 65536] [--only translate] [--json out.json]
 """
@@ -230,17 +231,22 @@ def main():
       json.dump({"device": dev.device_kind, "fk": fk_rows, "translate": trows}, f, indent=1)
 
 
-def _time_best(fn, *args, calls=200, reps=15):
-  """Best mean over ``reps`` windows of ``calls`` calls (s/call): robust to other jobs on the cores."""
+def _time_windows(fn, *args, calls=20, windows=100):
+  """Seconds per call in each of ``windows`` short windows of ``calls`` calls (sorted).
+
+  Short windows (about a millisecond) let some of them run between the time
+  slices of other jobs on a shared CPU, so the best window approaches the
+  unloaded latency and the median shows the loaded one.
+  """
   jax.block_until_ready(fn(*args))
   jax.block_until_ready(fn(*args))
-  best = float("inf")
-  for _ in range(reps):
+  out = []
+  for _ in range(windows):
     t0 = time.perf_counter()
     for _ in range(calls):
       jax.block_until_ready(fn(*args))
-    best = min(best, (time.perf_counter() - t0) / calls)
-  return best
+    out.append((time.perf_counter() - t0) / calls)
+  return sorted(out)
 
 
 def _bench_translate(batches, geoms, reps):
@@ -262,33 +268,42 @@ def _bench_translate(batches, geoms, reps):
            ("single call, motion_mask (past the end + a channel dropped at step 5)",
             lambda f: jax.jit(lambda g, s, T_, J_, m: f(g, s, T_, J_, robot=geom, motion_mask=m)),
             (g1, state, T, J, m_steps))]
-  print("| call | before µs (best) | after µs (best) | before µs (mean) | after µs (mean) | speed-up (best) |")
+  print("| call | before µs (best window) | after µs (best window) | before µs (median) | after µs (median) "
+        "| speed-up (best) |")
   print("|---|---|---|---|---|---|")
   out = {}
-  for name, make, args in cases:
-    fns = {k: make(f) for k, f in impls.items()}
-    best = {k: float("inf") for k in impls}
-    mean = {k: float("inf") for k in impls}
-    for _ in range(reps):  # interleaved, so both see the same load
-      for k, fn in fns.items():
-        best[k] = min(best[k], _time_best(fn, *args, reps=3))
-        mean[k] = min(mean[k], _time(fn, *args))
+  fns = [{k: make(f) for k, f in impls.items()} for _, make, _ in cases]
+  times = [{k: [] for k in impls} for _ in cases]
+  for (_, _, args), fn in zip(cases, fns):  # compile and warm everything before any timing
+    for f in fn.values():
+      _time_windows(f, *args, windows=5)
+  for _ in range(reps):  # interleaved rounds (cases, then before/after), so all see the same load
+    for (name, _, args), fn, tm in zip(cases, fns, times):
+      for k, f in fn.items():
+        tm[k] += _time_windows(f, *args)
+  for (name, _, _), tm in zip(cases, times):
+    best = {k: min(v) for k, v in tm.items()}
+    med = {k: float(np.median(v)) for k, v in tm.items()}
     out[name] = {"before_best_us": best["before"] * 1e6, "after_best_us": best["after"] * 1e6,
-                 "before_mean_us": mean["before"] * 1e6, "after_mean_us": mean["after"] * 1e6}
-    print(f"| {name} | {best['before'] * 1e6:,.0f} | {best['after'] * 1e6:,.0f} | {mean['before'] * 1e6:,.0f} "
-          f"| {mean['after'] * 1e6:,.0f} | {best['before'] / best['after']:.2f}x |")
+                 "before_median_us": med["before"] * 1e6, "after_median_us": med["after"] * 1e6}
+    print(f"| {name} | {best['before'] * 1e6:,.0f} | {best['after'] * 1e6:,.0f} | {med['before'] * 1e6:,.0f} "
+          f"| {med['after'] * 1e6:,.0f} | {best['before'] / best['after']:.2f}x |")
 
-  print("\n## translate(g, state, T, J), H = 30, vmapped over a batch (calls/s, after)\n")
-  tr = jax.jit(jax.vmap(lambda g, s, T_, J_: ucag_jax.translate(g, s, T_, J_, robot=geom),
-                        in_axes=(0, None, None, None)))
-  print("| batch | calls/s |")
-  print("|---|---|")
-  print(f"| 1 (unbatched) | {1e6 / out[cases[0][0]]['after_best_us']:,.0f} |")
+  print("\n## translate(g, state, T, J), H = 30, vmapped over a batch (calls/s, best of interleaved rounds)\n")
+  print("| batch | before calls/s | after calls/s |")
+  print("|---|---|---|")
+  print(f"| 1 (unbatched, best window) | {1e6 / out[cases[0][0]]['before_best_us']:,.0f} "
+        f"| {1e6 / out[cases[0][0]]['after_best_us']:,.0f} |")
   for b in [b for b in batches if 1 < b <= 65536]:
     g = jnp.full((b, 30, 30), 0.01, jnp.float32)
-    r = b / _time(tr, g, state, T, J)
-    out[str(b)] = r
-    print(f"| {b} | {r:,.0f} |")
+    trs = {k: jax.jit(jax.vmap(lambda g_, s, T_, J_, f=f: f(g_, s, T_, J_, robot=geom), in_axes=(0, None, None, None)))
+           for k, f in impls.items()}
+    rate = {k: 0.0 for k in impls}
+    for _ in range(3):
+      for k, tr in trs.items():
+        rate[k] = max(rate[k], b / _time(tr, g, state, T, J))
+    out[str(b)] = rate
+    print(f"| {b} | {rate['before']:,.0f} | {rate['after']:,.0f} |")
   return out
 
 
