@@ -1,7 +1,8 @@
-"""Generate the default demonstration mixture: every embodiment and task, N episodes each.
+"""Generate the default demonstration mixture: every embodiment and task, its episodes made as the mixture says.
 
-    python -m ucag_jax.data.generate [--out runs/data/default] [--episodes 12]
+    python -m ucag_jax.data.generate [--out runs/data/default] [--episodes N]
         [--embodiments panda,aloha,gr1,human_hand] [--scale 1.0] [--backend c|mjx]
+        [--start-noise RAD] [--action-noise RAD] [--noisy-share F]
 
 For each embodiment and each of its demonstration tasks
 (:func:`ucag_jax.sim.tasks.demo_tasks_for`), scripted experts
@@ -9,10 +10,21 @@ For each embodiment and each of its demonstration tasks
 are written as HDF5 shards (:mod:`ucag_jax.data.store`), failed ones are
 counted and dropped. The human hand additionally records a *no-depth*
 variant (keypoints in pixels only, 3-D channels masked). The job is
-resumable: a shard that is complete on disk is skipped, and its expert
-statistics are read back from ``stats/<shard>.json``. At the end it prints the
-per-task expert success and the hours of demonstration per embodiment (the
-paper's Table 1).
+resumable: a shard that is complete on disk (made with the same noise
+settings) is skipped, and its expert statistics are read back from
+``stats/<shard>.json``. At the end it prints the per-task expert success and
+the hours of demonstration per embodiment (the paper's Table 1).
+
+The mixture (:class:`Mixture`, default :data:`DEFAULT_MIXTURE`) says how many
+episodes each embodiment and task gets and how they are made: every robot
+episode starts from a random arm pose near home (``start_noise_rad``: each
+arm joint uniform within ±σ, so the state at ``t = 0`` does not predict the
+target), and a share of each robot task's episodes (``noisy_share``, own
+shards ``<embodiment>__<task>-noise__NNN.h5``, own seeds) is noise-injected
+(DART-style: ``action_noise_rad`` on the executed arm targets, the labels
+the expert's own commands). ``--episodes N`` gives every task N episodes
+with the default's noise settings; ``--start-noise``, ``--action-noise`` and
+``--noisy-share`` change those.
 
 ``--part I/N`` lets N processes (each pinned to a few cores) fill one store
 together (the index is written under a lock). Process I makes the I-th of N
@@ -25,9 +37,10 @@ killed process's shards are free for the next run. The processes must share
 one machine. ``--report`` prints the tables of what is on disk without
 generating anything.
 
-``--scale`` multiplies the episode counts (the default makes what this 2-core
-CPU generates in about 10 minutes; use e.g. ``--scale 20`` on a GPU machine
-with ``--backend mjx``).
+``--scale`` multiplies every episode count of the mixture (the default is
+sized for about 8 minutes on a 2-core CPU, panda pick_cube first: see
+experiments/results/data_default_mixture_cpu.md; use e.g. ``--scale 20`` on a
+GPU machine with ``--backend mjx``).
 """
 
 from __future__ import annotations
@@ -48,9 +61,84 @@ import numpy as np
 
 DEFAULT_ROOT = "runs/data/default"
 DEFAULT_EMBODIMENTS = ("panda", "aloha", "gr1", "human_hand")
-DEFAULT_EPISODES = 8  # per task and variant, at --scale 1 (about 10 min on a 2-core CPU)
+DEFAULT_EPISODES = 8  # per task and variant of a uniform mixture (``--episodes N``)
 DEFAULT_PER_SHARD = 8
 MAX_ATTEMPT_FACTOR = 3  # give up on a shard after this many times its size in attempts
+NOISE_VARIANT = "noise"  # the shards of noise-injected demonstrations
+
+
+@dataclasses.dataclass(frozen=True)
+class Mixture:
+  """What a store holds: demonstrations per embodiment and task, and how they are made.
+
+  Attributes:
+    episodes: per task (and per variant: the human hand's RGB-only ``nodepth``
+      variant gets half) for an embodiment not in ``per_embodiment``.
+    per_embodiment: ``((embodiment, episodes), ...)`` overriding ``episodes``.
+    per_task: ``(((embodiment, task), episodes), ...)`` overriding both.
+    noisy_share: of each robot task's episodes, this share is made with
+      action noise (own shards, variant ``"noise"``, own seeds); the rest are
+      clean. The human hand takes no noise.
+    action_noise_rad: σ of that noise (``experts.run``'s ``action_noise_rad``).
+    start_noise_rad: σ of the random arm start poses of every robot episode
+      (``experts.run``'s ``start_noise_rad``); 0: all start at home.
+    start_noise_per_embodiment: ``((embodiment, σ), ...)`` overriding
+      ``start_noise_rad`` (a body whose experts tolerate less).
+  """
+
+  episodes: int = DEFAULT_EPISODES
+  per_embodiment: tuple[tuple[str, int], ...] = ()
+  per_task: tuple[tuple[tuple[str, str], int], ...] = ()
+  noisy_share: float = 0.0
+  action_noise_rad: float = 0.0
+  start_noise_rad: float = 0.0
+  start_noise_per_embodiment: tuple[tuple[str, float], ...] = ()
+
+  def __post_init__(self):
+    if not 0.0 <= self.noisy_share <= 1.0:
+      raise ValueError(f"noisy_share must be in [0, 1], got {self.noisy_share}")
+    for name, v in [("action_noise_rad", self.action_noise_rad), ("start_noise_rad", self.start_noise_rad)] + [
+        (f"start_noise_per_embodiment[{e!r}]", x) for e, x in self.start_noise_per_embodiment]:
+      if not (np.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {v}")
+    if self.noisy_share > 0 and self.action_noise_rad == 0:
+      raise ValueError("noisy_share > 0 needs action_noise_rad > 0")
+
+  def episodes_for(self, embodiment: str, task: str, scale: float = 1.0) -> int:
+    """Episodes of ``task`` on ``embodiment`` (its main variant) at ``scale``, at least 1."""
+    n = dict(self.per_task).get((embodiment, task), dict(self.per_embodiment).get(embodiment, self.episodes))
+    return max(1, int(round(n * scale)))
+
+  def start_noise_for(self, embodiment: str) -> float:
+    """σ of the random start poses of ``embodiment``'s episodes (rad)."""
+    return float(dict(self.start_noise_per_embodiment).get(embodiment, self.start_noise_rad))
+
+  def scaled(self, scale: float) -> "Mixture":
+    """The same mixture with every count multiplied by ``scale`` (rounded, at least 1)."""
+    if scale == 1.0:
+      return self
+    r = lambda n: max(1, int(round(n * scale)))
+    return dataclasses.replace(self, episodes=r(self.episodes),
+                               per_embodiment=tuple((e, r(n)) for e, n in self.per_embodiment),
+                               per_task=tuple((k, r(n)) for k, n in self.per_task))
+
+
+#: What ``make data`` makes (and ``ensure_default``): sized to finish within ~8 minutes on a 2-core CPU
+#: from scratch (measured: experiments/results/data_default_mixture_cpu.md), panda pick_cube first
+#: (the task trained and measured closed loop on). ``--scale`` multiplies it for bigger machines.
+DEFAULT_MIXTURE = Mixture(
+    episodes=8,
+    per_embodiment=(("panda", 12), ("aloha", 3), ("gr1", 3), ("human_hand", 2)),
+    per_task=((("panda", "pick_cube"), 72), (("gr1", "handover_object"), 2)),  # handover: 450 steps
+    noisy_share=1 / 3,
+    # On top of the random starts: 0.005 rad keeps panda pick_cube at 40/40 (0.01 rad, the README's level from
+    # home, drops it to 31/40; 0.03 rad from home to 2/26).
+    action_noise_rad=0.005,
+    # The largest σ at which panda's experts keep >= 95 % (0.25 rad: push 88 %; higher starts need more
+    # than the 20-step approach phase); gr1's grasps from beside tolerate less (0.1 rad: 75-90 %).
+    start_noise_rad=0.2,
+    start_noise_per_embodiment=(("gr1", 0.05),),
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,9 +147,12 @@ class Job:
 
   embodiment: str
   task: str
-  variant: str  # "" or "nodepth"
+  variant: str  # "", "nodepth" or "noise"
   part: int
   episodes: int
+  action_noise_rad: float = 0.0
+  start_noise_rad: float = 0.0
+  batch: int = 0  # episodes per rollout batch (0: ``episodes``); one size per task: one compile
 
   @property
   def shard(self) -> str:
@@ -76,13 +167,24 @@ class Job:
     return h * 10_000 + attempt
 
 
-def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Job]:
-  """The shards of a mixture, in a fixed order (``tasks``: only these task names)."""
+def _as_mixture(episodes: "int | Mixture") -> Mixture:
+  """An int is a uniform mixture of that many episodes per task, clean, from home."""
+  return episodes if isinstance(episodes, Mixture) else Mixture(episodes=int(episodes))
+
+
+def plan_jobs(embodiments, episodes: "int | Mixture", per_shard: int, tasks=None, scale: float = 1.0) -> list[Job]:
+  """The shards of a mixture, in a fixed order (``tasks``: only these task names).
+
+  ``episodes``: a :class:`Mixture`, or an int (a uniform mixture: that many
+  clean episodes per task and variant, starting at home).
+  """
+  from ucag_jax import embodiments as emb_lib
   from ucag_jax.data import experts
   from ucag_jax.sim import tasks as tasks_lib
+  mix = _as_mixture(episodes)
   jobs = []
   for emb in embodiments:
-    variants = ("", "nodepth") if emb == "human_hand" else ("",)
+    is_hand = emb_lib.get(emb).family == "human_hand"
     for task in tasks_lib.demo_tasks_for(emb):
       if tasks is not None and task.name not in tasks:
         continue
@@ -91,10 +193,24 @@ def plan_jobs(embodiments, episodes: int, per_shard: int, tasks=None) -> list[Jo
       except KeyError:
         _warn_once(f"[data] no expert plan for {task.name!r} on {emb!r}: it has no demonstrations in the mixture")
         continue
-      for variant in variants:
-        n = episodes if not variant else max(1, episodes // 2)
-        parts = [per_shard] * (n // per_shard) + ([n % per_shard] if n % per_shard else [])
-        jobs += [Job(emb, task.name, variant, i, k) for i, k in enumerate(parts)]
+      n = mix.episodes_for(emb, task.name, scale)
+      start = 0.0 if is_hand else mix.start_noise_for(emb)
+      if is_hand:
+        variants = (("", n, 0.0), ("nodepth", max(1, n // 2), 0.0))
+      else:
+        n_noisy = int(round(n * mix.noisy_share))
+        variants = (("", n - n_noisy, 0.0), (NOISE_VARIANT, n_noisy, mix.action_noise_rad))
+      task_jobs = []
+      for variant, k_eps, sigma in variants:
+        if k_eps <= 0:
+          continue
+        m = -(-k_eps // per_shard)  # shards of at most per_shard episodes, sizes within one of each other
+        parts = [k_eps // m + (1 if i < k_eps % m else 0) for i in range(m)]
+        task_jobs += [Job(emb, task.name, variant, i, k, sigma, start) for i, k in enumerate(parts)]
+      # Every rollout batch of a task has one size, its smallest shard's (a new batch size compiles
+      # the env and the expert again); a bigger shard takes several batches.
+      batch = min(j.episodes for j in task_jobs)
+      jobs += [dataclasses.replace(j, batch=batch) for j in task_jobs]
   return jobs
 
 
@@ -111,11 +227,19 @@ def _stats_path(root: pathlib.Path, shard: str) -> pathlib.Path:
   return root / "stats" / f"{shard}.json"
 
 
-def _shard_done(root: pathlib.Path, shard: str) -> bool:
-  """The shard is complete on disk, or was given up on (no episode stored) with its statistics saved."""
+def _shard_done(root: pathlib.Path, job: Job) -> bool:
+  """The shard is complete on disk, or was given up on (no episode stored), with its statistics
+  saved, and it was made the way ``job`` asks (same action and start noise: a shard of an
+  older recipe under the same name is made again)."""
   from ucag_jax.data import store
-  sp = _stats_path(root, shard)
-  return sp.exists() and (store.shard_complete(root, shard) or json.loads(sp.read_text())["stored"] == 0)
+  sp = _stats_path(root, job.shard)
+  if not sp.exists():
+    return False
+  st = json.loads(sp.read_text())
+  if (not np.isclose(st.get("action_noise_rad", 0.0), job.action_noise_rad)
+      or not np.isclose(st.get("start_noise_rad", 0.0), job.start_noise_rad)):
+    return False
+  return store.shard_complete(root, job.shard) or st["stored"] == 0
 
 
 def _write_json_atomic(path: pathlib.Path, obj) -> None:
@@ -125,9 +249,9 @@ def _write_json_atomic(path: pathlib.Path, obj) -> None:
   os.replace(tmp, path)
 
 
-def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict,
-            action_noise_rad: float = 0.0) -> dict:
-  """Make one shard; returns its statistics (attempted, succeeded, frames, fps, steps)."""
+def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict) -> dict:
+  """Make one shard (``job``'s action and start noise); returns its statistics (attempted,
+  succeeded, frames, fps, the noise levels). A shard of the same name made another way is replaced."""
   from ucag_jax.data import experts, store
   from ucag_jax.sim import envs, tasks as tasks_lib
   key = (job.embodiment, job.task)
@@ -136,43 +260,44 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
     envs_cache[key] = (env, experts.Expert(env))
   env, expert = envs_cache[key]
   kept, attempted, failed, steps = [], 0, 0, []
+  n = job.batch or job.episodes  # every batch of the task one size, retries too (plan_jobs)
   while len(kept) < job.episodes and attempted < MAX_ATTEMPT_FACTOR * job.episodes:
-    n = job.episodes - len(kept)
     seeds = [job.seed(attempted + i) for i in range(n)]
-    run = experts.run(env, experts.seed_keys(seeds), seeds=seeds, expert=expert, action_noise_rad=action_noise_rad)
+    run = experts.run(env, experts.seed_keys(seeds), seeds=seeds, expert=expert,
+                      action_noise_rad=job.action_noise_rad, start_noise_rad=job.start_noise_rad)
     eps, n_failed = experts.to_episodes(env, run, depth=(job.variant != "nodepth"), expert=expert)
     attempted += n
     failed += n_failed
     kept += eps
     steps += [e.length for e in eps]
-  kept = kept[:job.episodes]
+  # A retry batch's extra successes are kept (rolled and rendered already): a shard may hold up to
+  # batch - 1 more episodes than asked.
   if kept:
-    store.write_shard(root, job.shard, kept)
+    store.write_shard(root, job.shard, kept, overwrite=True)  # _shard_done said it is not the one wanted
   stats = dict(embodiment=job.embodiment, task=job.task, variant=job.variant, attempted=attempted,
                succeeded=attempted - failed, stored=len(kept), frames=int(sum(e.length for e in kept)),
                fps=float(kept[0].meta.fps) if kept else 20.0, backend=env.backend,
-               action_noise_rad=float(action_noise_rad) if not expert.controller.is_hand else 0.0)
+               action_noise_rad=float(run.action_noise_rad), start_noise_rad=float(run.start_noise_rad))
   _write_json_atomic(_stats_path(root, job.shard), stats)
   return stats
 
 
-def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS, episodes: int = DEFAULT_EPISODES,
-             per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0, backend: str | None = None, image_size: int = 64,
-             progress: bool = True, tasks=None, part: tuple[int, int] | None = None,
-             action_noise_rad: float = 0.0) -> list[dict]:
+def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
+             episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
+             backend: str | None = None, image_size: int = 64, progress: bool = True, tasks=None,
+             part: tuple[int, int] | None = None) -> list[dict]:
   """Make (or complete) the mixture under ``root``; returns the per-shard statistics.
 
+  ``episodes``: a :class:`Mixture` (default :data:`DEFAULT_MIXTURE`) or an int
+  (a uniform, clean mixture; :func:`plan_jobs`); ``scale`` multiplies its counts.
   ``part=(i, n)``: the i-th of n parallel generators (module docstring): its own
   contiguous block of the shards, then unclaimed shards of the others. The
   statistics returned are those of its own block and of the shards it made.
-  ``action_noise_rad``: noise-injected demonstrations (:func:`experts.run`);
-  give such a store its own ``root`` (shards on disk are resumed as they are).
   """
   from tqdm import tqdm
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
-  n = max(1, int(round(episodes * scale)))
-  jobs = plan_jobs(embodiments, n, per_shard, tasks)
+  jobs = plan_jobs(embodiments, episodes, per_shard, tasks, scale)
   own = jobs
   if part is not None:
     own = _parts.block(jobs, *part)
@@ -182,7 +307,7 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   bar = tqdm(jobs, desc="generate", unit="shard", disable=not progress, file=sys.stdout)
   for job in bar:
     bar.set_postfix_str(job.shard)
-    if _shard_done(root, job.shard):
+    if _shard_done(root, job):
       if job.shard in own_shards:  # resumed: complete on disk
         all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))
       continue
@@ -190,11 +315,11 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
     with claim as held:
       if not held:  # another generator is making it
         continue
-      if _shard_done(root, job.shard):  # finished while we waited for the lock
+      if _shard_done(root, job):  # finished while we waited for the lock
         if job.shard in own_shards:
           all_stats.append(json.loads(_stats_path(root, job.shard).read_text()))
         continue
-      all_stats.append(run_job(job, root, backend, image_size, envs_cache, action_noise_rad))
+      all_stats.append(run_job(job, root, backend, image_size, envs_cache))
   return all_stats
 
 
@@ -221,14 +346,13 @@ def report(stats: list[dict]) -> str:
 
 
 def on_disk(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
-            episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
+            episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
             tasks=None) -> tuple[list[dict], list[str]]:
   """The statistics of the mixture's shards that are complete on disk, and the names of those that are not."""
   root = pathlib.Path(root)
-  n = max(1, int(round(episodes * scale)))
   stats, missing = [], []
-  for job in plan_jobs(embodiments, n, per_shard, tasks):
-    if _shard_done(root, job.shard):
+  for job in plan_jobs(embodiments, episodes, per_shard, tasks, scale):
+    if _shard_done(root, job):
       stats.append(json.loads(_stats_path(root, job.shard).read_text()))
     else:
       missing.append(job.shard)
@@ -236,7 +360,7 @@ def on_disk(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIME
 
 
 def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
-                episodes: int = DEFAULT_EPISODES, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
+                episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
                 tasks=None) -> bool:
   """Every shard of the mixture is on disk (or was given up on, with its statistics saved)."""
   return not on_disk(root, embodiments, episodes, per_shard, scale, tasks)[1]
@@ -252,11 +376,33 @@ def ensure_default(root: str | os.PathLike = DEFAULT_ROOT, **kw) -> pathlib.Path
   return pathlib.Path(root)
 
 
+def mixture_from_args(episodes: int | None = None, action_noise_rad: float | None = None,
+                      noisy_share: float | None = None, start_noise_rad: float | None = None) -> Mixture:
+  """:data:`DEFAULT_MIXTURE` with the command line's changes (None: keep the default's).
+
+  ``episodes``: the same count for every task; ``action_noise_rad`` 0 makes
+  no noisy share; a noisy share without a σ takes the default σ.
+  """
+  mix = DEFAULT_MIXTURE
+  if episodes is not None:
+    mix = dataclasses.replace(mix, episodes=int(episodes), per_embodiment=(), per_task=())
+  if action_noise_rad is not None:
+    mix = dataclasses.replace(mix, action_noise_rad=float(action_noise_rad),
+                              noisy_share=mix.noisy_share if action_noise_rad > 0 else 0.0)
+  if noisy_share is not None:
+    mix = dataclasses.replace(mix, noisy_share=float(noisy_share))
+  if start_noise_rad is not None:
+    mix = dataclasses.replace(mix, start_noise_rad=float(start_noise_rad))
+  return mix
+
+
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(prog="python -m ucag_jax.data.generate", description=__doc__.split("\n")[0])
   ap.add_argument("--out", default=DEFAULT_ROOT, help="store root (default %(default)s)")
   ap.add_argument("--embodiments", default=",".join(DEFAULT_EMBODIMENTS))
-  ap.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="per task and variant at scale 1")
+  ap.add_argument("--episodes", type=int, default=None,
+                  help="episodes per task at scale 1, the same for every task (default: the default mixture's "
+                       "counts, DEFAULT_MIXTURE); the noise settings stay the mixture's unless given below")
   ap.add_argument("--per-shard", type=int, default=DEFAULT_PER_SHARD)
   ap.add_argument("--scale", type=float, default=1.0, help="multiplies --episodes (GPU machine: e.g. 20)")
   ap.add_argument("--backend", default=None, help="mjx | c (default: from the JAX device)")
@@ -266,17 +412,27 @@ def main(argv=None) -> int:
   ap.add_argument("--part", default=None, help="I/N: the I-th of N generators filling one store (0-based): its block of shards, "
                   "then shards the others have not started")
   ap.add_argument("--report", action="store_true", help="print the tables of what is on disk; generate nothing")
-  ap.add_argument("--action-noise", type=float, default=0.0, metavar="RAD",
-                  help="sigma of noise on the executed arm targets, labels stay the expert's (recovery "
-                       "demonstrations; use a fresh --out)")
+  ap.add_argument("--action-noise", type=float, default=None, metavar="RAD",
+                  help="sigma of the noise on the executed arm targets of the noisy share, labels stay the "
+                       f"expert's (recovery demonstrations; default {DEFAULT_MIXTURE.action_noise_rad}; 0: none)")
+  ap.add_argument("--noisy-share", type=float, default=None, metavar="F",
+                  help=f"share of each robot task's episodes made with action noise (default "
+                       f"{DEFAULT_MIXTURE.noisy_share:.3g}; 1: all)")
+  ap.add_argument("--start-noise", type=float, default=None, metavar="RAD",
+                  help="random arm start poses: each arm joint uniform within +-RAD of home (default "
+                       f"{DEFAULT_MIXTURE.start_noise_rad}; 0: every episode starts at home)")
   args = ap.parse_args(argv)
   embs = tuple(e for e in args.embodiments.split(",") if e)
   from ucag_jax import embodiments as emb_lib
   for e in embs:
     emb_lib.get(e)  # unknown names: a clear error listing the known ones
   tasks = tuple(t for t in args.tasks.split(",") if t) or None
+  try:
+    mix = mixture_from_args(args.episodes, args.action_noise, args.noisy_share, args.start_noise)
+  except ValueError as e:
+    ap.error(str(e))
   if args.report:
-    stats, missing = on_disk(args.out, embs, args.episodes, args.per_shard, args.scale, tasks)
+    stats, missing = on_disk(args.out, embs, mix, args.per_shard, args.scale, tasks)
     print(report(stats))
     if missing:
       print(f"\n{len(missing)} shard(s) not complete on disk: {', '.join(missing)}")
@@ -288,8 +444,8 @@ def main(argv=None) -> int:
     except ValueError as e:
       ap.error(str(e))
   t0 = time.perf_counter()
-  stats = generate(args.out, embs, args.episodes, args.per_shard, args.scale, args.backend, args.image_size,
-                   progress=not args.no_progress, tasks=tasks, part=part, action_noise_rad=args.action_noise)
+  stats = generate(args.out, embs, mix, args.per_shard, args.scale, args.backend, args.image_size,
+                   progress=not args.no_progress, tasks=tasks, part=part)
   print(report(stats))
   print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; backend {stats[0]['backend'] if stats else '-'})")
   return 0
