@@ -1,6 +1,11 @@
 """Success rate of the scripted experts (C MuJoCo backend), one row per embodiment and task.
 
     python experiments/expert_success.py --embodiments panda,human_hand --seeds 200
+    python experiments/expert_success.py --embodiments panda --seeds 40 --start-noise 0.3
+
+``--start-noise RAD`` starts every episode from a random arm pose near home
+(``experts.run``'s ``start_noise_rad``), ``--action-noise RAD`` perturbs the
+executed arm targets (``action_noise_rad``).
 
 Seeds 0 .. N-1 (``experts.seed_keys``), rolled in batches; images are rendered
 at a small side (the experts read only geometry from the observations). Prints
@@ -29,7 +34,7 @@ from ucag_jax.sim import tasks  # noqa: E402
 
 
 def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_size: int,
-         backend: str = "c") -> dict:
+         backend: str = "c", start_noise_rad: float = 0.0, action_noise_rad: float = 0.0) -> dict:
   """Roll the expert on every seed; returns counts, rate, mean steps and the failed seeds."""
   env = envs.Env(embodiment, tasks.get_task(task_name), backend=backend, image_size=image_size)
   expert = experts.Expert(env)
@@ -37,7 +42,8 @@ def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_s
   t0 = time.time()
   for i in range(0, len(seeds), batch):
     s = seeds[i:i + batch]
-    res = experts.run(env, experts.seed_keys(s), record=False, seeds=s, expert=expert)
+    res = experts.run(env, experts.seed_keys(s), record=False, seeds=s, expert=expert,
+                      start_noise_rad=start_noise_rad, action_noise_rad=action_noise_rad)
     ok.append(res.success)
     steps.append(res.n_steps)
     choice.append(np.asarray(res.params.choice))
@@ -78,6 +84,8 @@ def main(argv=None):
   ap.add_argument("--seed-offset", type=int, default=0)
   ap.add_argument("--batch", type=int, default=50)
   ap.add_argument("--image-size", type=int, default=8)
+  ap.add_argument("--start-noise", type=float, default=0.0, metavar="RAD", help="random arm start poses (+-RAD)")
+  ap.add_argument("--action-noise", type=float, default=0.0, metavar="RAD", help="noise on the executed arm targets")
   ap.add_argument("--out", default="", help="write the markdown table here")
   ap.add_argument("--show-failed", action="store_true")
   args = ap.parse_args(argv)
@@ -92,7 +100,8 @@ def main(argv=None):
       except KeyError:
         print(f"skip {emb}/{name}: no plan", file=sys.stderr)
         continue
-      r = rate(emb, name, seeds, args.batch, args.image_size)
+      r = rate(emb, name, seeds, args.batch, args.image_size, start_noise_rad=args.start_noise,
+               action_noise_rad=args.action_noise)
       rows.append(r)
       print(f"{emb}/{name}: {r['successes']}/{r['episodes']} ({r['wall_s']:.0f} s)"
             + (f" failed seeds {r['failed']}" if args.show_failed and r["failed"] else ""), file=sys.stderr,
@@ -104,7 +113,8 @@ def main(argv=None):
             f"Seeds {seeds[0]}..{seeds[-1]} per task, batches of {args.batch}; episode ends after "
             f"{experts.DEFAULT_SETTLE_STEPS} consecutive successful steps in the plan's last phase.\n"
             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores.\n"
-            f"Command: `python experiments/expert_success.py --embodiments {args.embodiments} --seeds {args.seeds}`\n\n")
+            f"Start noise {args.start_noise} rad, action noise {args.action_noise} rad.\n"
+            f"Command: `python experiments/expert_success.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n")
     pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     pathlib.Path(args.out).write_text(head + md + "\n")
 
