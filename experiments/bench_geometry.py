@@ -289,7 +289,7 @@ def _bench_translate(batches, geoms, reps):
     print(f"| {name} | {best['before'] * 1e6:,.0f} | {best['after'] * 1e6:,.0f} | {med['before'] * 1e6:,.0f} "
           f"| {med['after'] * 1e6:,.0f} | {best['before'] / best['after']:.2f}x |")
 
-  print("\n## translate(g, state, T, J), H = 30, vmapped over a batch (calls/s, best of interleaved rounds)\n")
+  print("\n## translate(g, state, T, J), H = 30, vmapped over a batch (calls/s in the best window)\n")
   print("| batch | before calls/s | after calls/s |")
   print("|---|---|---|")
   print(f"| 1 (unbatched, best window) | {1e6 / out[cases[0][0]]['before_best_us']:,.0f} "
@@ -299,9 +299,9 @@ def _bench_translate(batches, geoms, reps):
     trs = {k: jax.jit(jax.vmap(lambda g_, s, T_, J_, f=f: f(g_, s, T_, J_, robot=geom), in_axes=(0, None, None, None)))
            for k, f in impls.items()}
     rate = {k: 0.0 for k in impls}
-    for _ in range(3):
+    for _ in range(reps):  # interleaved; best window, as for the single calls
       for k, tr in trs.items():
-        rate[k] = max(rate[k], b / _time(tr, g, state, T, J))
+        rate[k] = max(rate[k], b / _time_windows(tr, g, state, T, J, calls=max(1, 256 // b), windows=10)[0])
     out[str(b)] = rate
     print(f"| {b} | {rate['before']:,.0f} | {rate['after']:,.0f} |")
   return out
