@@ -135,10 +135,12 @@ def _rotation(T: jax.Array, dtype) -> jax.Array:
   R = T[:3, :3].astype(dtype)
   if not isinstance(R, jax.core.Tracer):
     Rn = np.asarray(R, np.float64)
-    err = np.abs(Rn.T @ Rn - np.eye(3)).max() if np.isfinite(Rn).all() else np.inf
-    if not (err <= 1e-3 and np.linalg.det(Rn) > 0):
+    finite = bool(np.isfinite(Rn).all())
+    err = np.abs(Rn.T @ Rn - np.eye(3)).max() if finite else np.inf
+    det = np.linalg.det(Rn) if finite else np.nan
+    if not (err <= 1e-3 and det > 0):
       raise ValueError(f"T (T_base_cam) must have a rotation as its 3x3 block (orthonormal, det +1); got "
-                       f"max |RᵀR - I| = {err:.3g}, det = {np.linalg.det(Rn) if np.isfinite(Rn).all() else np.nan:.3g}")
+                       f"max |RᵀR - I| = {err:.3g}, det = {det:.3g}")
   # Elementwise 3x3 products (no dot ops): small enough to fuse with their neighbours.
   RtR = jnp.sum(R[:, :, None] * R[:, None, :], axis=0)
   return jnp.sum(R[:, :, None] * (1.5 * jnp.eye(3, dtype=dtype) - 0.5 * RtR)[None], axis=1)
@@ -165,6 +167,8 @@ def _expand_groups(grp: jax.Array, reps: tuple[int, ...]) -> jax.Array:
   """``(..., 3)`` per-group values → ``(..., sum(reps))`` per row (slices, no gather)."""
   return jnp.concatenate([jnp.broadcast_to(grp[..., i:i + 1], grp.shape[:-1] + (n,)) for i, n in enumerate(reps)],
                          -1)
+
+
 _N_ROWS = 14
 
 
@@ -283,7 +287,8 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
   x = jnp.concatenate([dp.reshape(H, 2, 6), (rot_weight_m * dpsi)[..., None]], -1).reshape(H, _N_ROWS)
   x = jnp.where(w, x, 0)
 
-  J = jnp.where(_expand_groups(grp_used, _J_ROWS_PER_GROUP)[:, :, None] & joint_cols[None, None], J, 0).astype(dtype)
+  J_ok = _expand_groups(grp_used, _J_ROWS_PER_GROUP)[:, :, None] & joint_cols[None, None]  # (2, 9, 80)
+  J = jnp.where(J_ok, J, 0).astype(dtype)
   A = jnp.concatenate([J[:, 0:6], rot_weight_m * jnp.sum(axis_b[:, None] * J[:, 6:9], axis=1, keepdims=True)],
                       axis=1).reshape(_N_ROWS, layout.COMMAND_DIM)
 
@@ -312,14 +317,16 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
     return _cho_solve(L, rhs[..., None])[..., 0]
 
   y = jax.lax.cond(shared, shared_mask, per_step, None)  # (H, 14)
+
   # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution. Both are linear in
   # per-step coefficients, so one small product gives u - state for every slot: the joint rows
-  # y A' (sx / c), and per arm [γ valid] (closed - state) + [γ valid] γ (open - closed) on its hand slots.
+  # y sx A' / c, and per arm [γ valid] (closed - state) + [γ valid] γ (open - closed) on its hand slots.
   gam_ok = marm[..., 8]  # (H, 2)
   gam = jnp.where(gam_ok, jnp.clip(arms[..., 8], 0.0, 1.0), 0.0)
   hs = hand_slot.astype(dtype)  # (2, 80)
-  coef = jnp.concatenate([y * (sx / c), gam_ok.astype(dtype), gam], axis=1)  # (H, 18)
-  basis = jnp.concatenate([A, hs * (hand_closed - state), hs * (hand_open - hand_closed)], axis=0)  # (18, 80)
+  # (y sx) and A / c keep every factor in range for inputs up to 1e30 in float32 (y sx / c would not).
+  coef = jnp.concatenate([y * sx, gam_ok.astype(dtype), gam], axis=1)  # (H, 18)
+  basis = jnp.concatenate([A / c, hs * (hand_closed - state), hs * (hand_open - hand_closed)], axis=0)  # (18, 80)
   u = state + coef @ basis
   u = jnp.where(jnp.any(mmask, axis=1, keepdims=True), u, state)  # a fully masked step holds the state
   # Limits and the slot mask in one clip: masked slots are clipped to [0, 0].
