@@ -34,8 +34,8 @@ test-slow: $(STAMP)
 data: $(STAMP)
 	$(PY) -m ucag_jax.data.generate $(ARGS)
 
-## train: stage STAGE (1-3) of the recipe with policy preset CONFIG (tiny|base); earlier stages and
-## the default data first if missing; ARGS="steps=200 lr_action=1e-3 --fresh" etc. (python -m ucag_jax.train -h)
+## train: stage STAGE (0-3) of the recipe with policy preset CONFIG (tiny|base); earlier stages (0: grounding
+## pre-training on reset-only renders) and the default data first if missing; ARGS="steps=200 lr_action=1e-3 --fresh" etc. (python -m ucag_jax.train -h)
 STAGE  ?= 1
 CONFIG ?= tiny
 .PHONY: train

@@ -4,6 +4,8 @@
 # panda pick_cube (C backend, the analytic translator on the predicted motion, suite seeds).
 #
 #   bash experiments/grounded_ablation.sh [phase ...]   # default: data ground <every variant>
+#   bash experiments/grounded_ablation.sh parallel      # data beside stage 0, then every variant at once
+#                                                       # (one GPU machine call: nothing is kept between calls)
 #
 # Phases: data (panda pick_cube + the other panda tasks, the default mixture's noise settings),
 # ground (stage 0 of the conv backbone on panda renders), then one phase per variant name:
@@ -86,8 +88,20 @@ run_phase() {
     conv_noground) variant conv_noground grounding=False ;;
     vit) variant vit grounding=False backbone=vit ;;
     vit_proprio) variant vit_proprio grounding=False backbone=vit use_proprio=True ;;
+    parallel) parallel ;;
     *) log "unknown phase $1"; return 2 ;;
   esac
+}
+
+parallel() {
+  log "parallel: data and stage 0 side by side, then ${VARIANTS:-conv conv_proprio conv_noground vit_proprio}"
+  data & local d=$!
+  ground & local g=$!
+  wait $d $g
+  local pids=()
+  for v in ${VARIANTS:-conv conv_proprio conv_noground vit_proprio}; do run_phase "$v" & pids+=($!); done
+  wait "${pids[@]}"
+  log "parallel: done"
 }
 
 phases=("$@")

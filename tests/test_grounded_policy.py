@@ -1,5 +1,7 @@
 """The grounded policy: conv backbone masks and FiLM, no proprio shortcut by default, grounding labels."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -105,20 +107,25 @@ def test_proprio_dropout_drops_whole_samples():
   assert float(jnp.abs(jax.grad(f)(b.proprio)).max()) == 0.0
 
 
+@functools.lru_cache(maxsize=None)
+def _env(task: str = "pick_cube", S: int = 64):
+  from ucag_jax.sim import envs, tasks as tasks_lib
+  return envs.Env("panda", tasks_lib.get_task(task), backend="c", image_size=S)
+
+
 @pytest.fixture(scope="module")
 def small_set():
-  return grounding.render_set("panda", 4, tasks=["pick_cube", "place_cube_on_plate"], image_size=64, cache_dir=None,
+  return grounding.render_set("panda", 6, tasks=["stack_cubes"], image_size=64, cache_dir=None,
                               verbose=False, seed_base=grounding.HELDOUT_SEED_BASE + 123)
 
 
 def test_grounding_labels_are_the_named_objects_pixels(small_set):
   """At each label's pixel, a geom-id render of the same state shows the named object."""
   from ucag_jax.data import experts
-  from ucag_jax.sim import envs, tasks as tasks_lib
   gs = small_set
   S = 64
   for j, name in enumerate(gs.tasks):
-    env = envs.Env("panda", tasks_lib.get_task(name), backend="c", image_size=S)
+    env = _env(name)
     rows = np.flatnonzero(gs.task_index == j)
     state = env.reset_batch(experts.seed_keys(gs.seed[rows]), start_noise_rad=0.3)
     obs = env.observe(state)
@@ -161,15 +168,14 @@ def test_ground_loader_and_score(small_set, tmp_path):
 
 
 def _reset_episode(seed=5, T=10, S=64):
-  """A T-frame episode of one real reset state (panda pick_cube), with its named object."""
+  """A T-frame episode of one real reset state (panda stack_cubes), with its named object."""
   from ucag_jax.data import experts, schema
-  from ucag_jax.sim import envs, tasks as tasks_lib
-  env = envs.Env("panda", tasks_lib.get_task("pick_cube"), backend="c", image_size=S)
+  env = _env("stack_cubes", S)
   state = env.reset_batch(experts.seed_keys([seed]))
   o = env.observe(state)
   rep = lambda x: np.repeat(np.asarray(x)[:1], T, axis=0)  # noqa: E731
   named = env.task.named_objects(np.asarray(state.task.choice)[0])
-  meta = schema.EpisodeMeta(embodiment="panda", domain="single_arm", task="pick_cube", instruction="pick it up",
+  meta = schema.EpisodeMeta(embodiment="panda", domain="single_arm", task="stack_cubes", instruction="stack them",
                             image_size=S, named_objects=named)
   ep = schema.Episode(
       meta=meta, proprio=rep(o.proprio).astype(np.float32), proprio_mask=np.asarray(o.proprio_mask)[0],
