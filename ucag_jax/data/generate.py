@@ -128,8 +128,10 @@ class Mixture:
 #: (the task trained and measured closed loop on). ``--scale`` multiplies it for bigger machines.
 DEFAULT_MIXTURE = Mixture(
     episodes=8,
-    per_embodiment=(("panda", 12), ("aloha", 3), ("gr1", 3), ("human_hand", 2)),
-    per_task=((("panda", "pick_cube"), 72), (("gr1", "handover_object"), 2)),  # handover: 450 steps
+    # pick_cube: 42 clean + 21 noisy in shards of 7 (one batch size); a retry batch's extra successes are
+    # kept, so the store holds a few more (measured: the record above).
+    per_embodiment=(("panda", 9), ("aloha", 3), ("gr1", 3), ("human_hand", 2)),
+    per_task=((("panda", "pick_cube"), 63), (("gr1", "handover_object"), 2)),  # handover: 450 steps
     noisy_share=1 / 3,
     # On top of the random starts: 0.005 rad keeps panda pick_cube at 40/40 (0.01 rad, the README's level from
     # home, drops it to 31/40; 0.03 rad from home to 2/26).
