@@ -193,14 +193,14 @@ def test_rotation_helpers_are_scipys():
   T[:, :3, 3] = rng.normal(size=(3, 3))
   T[:, 3, 3] = 1.0
   T[1] = 0.0  # an untracked frame (zeros)
+  T[2, :3, 0] *= -1  # a left-handed camera frame (scipy's RigidTransform refuses these; se3_inverse does not)
   inv = C.se3_inverse(T)
   for i in (0, 2):
     np.testing.assert_allclose(inv[i] @ T[i], np.eye(4), atol=1e-12)
   np.testing.assert_array_equal(inv[1][:3], 0.0)
-  # The numpy formulas are gone: these are thin wrappers of scipy.spatial.transform.
+  # The quaternion formula is gone: a thin wrapper of scipy.spatial.transform.Rotation.
   import inspect
   assert "Rotation" in inspect.getsource(C.quat_wxyz_to_matrix)
-  assert "RigidTransform" in inspect.getsource(C.se3_inverse)
 
 
 def test_robomimic_joint_space_commands_and_jacobian(tmp_path):

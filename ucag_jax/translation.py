@@ -318,16 +318,17 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
 
   y = jax.lax.cond(shared, shared_mask, per_step, None)  # (H, 14)
 
-  # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution. Both are linear in
-  # per-step coefficients, so one small product gives u - state for every slot: the joint rows
-  # y sx A' / c, and per arm [γ valid] (closed - state) + [γ valid] γ (open - closed) on its hand slots.
+  # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution. γ and its validity go
+  # to the hand slots by a 0/1 product (exact: one arm per slot), which keeps the final elementwise
+  # fusion small enough to run on the calling thread.
   gam_ok = marm[..., 8]  # (H, 2)
   gam = jnp.where(gam_ok, jnp.clip(arms[..., 8], 0.0, 1.0), 0.0)
   hs = hand_slot.astype(dtype)  # (2, 80)
+  gam_slot, use_hand = jnp.split(jnp.concatenate([gam, gam_ok.astype(dtype)], axis=1)
+                                 @ jnp.kron(jnp.eye(2, dtype=dtype), hs), 2, axis=1)  # (H, 80) each
   # (y sx) and A / c keep every factor in range for inputs up to 1e30 in float32 (y sx / c would not).
-  coef = jnp.concatenate([y * sx, gam_ok.astype(dtype), gam], axis=1)  # (H, 18)
-  basis = jnp.concatenate([A / c, hs * (hand_closed - state), hs * (hand_open - hand_closed)], axis=0)  # (18, 80)
-  u = state + coef @ basis
+  du = (y * sx) @ (A / c)  # (H, 80)
+  u = jnp.where(use_hand > 0.5, hand_closed + gam_slot * (hand_open - hand_closed), state + du)
   u = jnp.where(jnp.any(mmask, axis=1, keepdims=True), u, state)  # a fully masked step holds the state
   # Limits and the slot mask in one clip: masked slots are clipped to [0, 0].
   lo = jnp.where(smask, robot.q_lo if robot is not None and clamp_to_limits else -jnp.inf, 0.0)

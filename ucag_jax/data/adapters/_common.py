@@ -1,8 +1,8 @@
 """What every adapter shares: camera calibration, the skip report, image fitting, video, FK.
 
 Video is decoded with PyAV (FFmpeg; AV1 through dav1d), images are resized
-and still-image bytes decoded with opencv; rotations use
-``scipy.spatial.transform``.
+and still-image bytes decoded with opencv; quaternions go through
+``scipy.spatial.transform.Rotation``.
 
 Calibration (given by the user; the public formats do not carry it)::
 
@@ -408,31 +408,20 @@ def read_video_frames(path: PathLike, indices: np.ndarray, S: int, mode: str = "
 
 
 # ---- camera geometry ----------------------------------------------------------------------------
-def _is_rotation(R: np.ndarray) -> np.ndarray:
-  """``(..., 3, 3) -> (...)`` bool: finite, orthonormal to 1e-3 and right-handed."""
-  R = np.asarray(R, np.float64)
-  fin = np.isfinite(R).all((-1, -2))
-  Rf = np.where(fin[..., None, None], R, np.eye(3))
-  err = np.abs(np.swapaxes(Rf, -1, -2) @ Rf - np.eye(3)).max((-1, -2))
-  return fin & (err < 1e-3) & (np.linalg.det(Rf) > 0)
-
-
 def se3_inverse(T: np.ndarray) -> np.ndarray:
-  """Inverse of ``(..., 4, 4)`` rigid transforms (``scipy.spatial.transform.RigidTransform``).
+  """Inverse of ``(..., 4, 4)`` rigid transforms: ``(Rᵀ, -Rᵀ t)``.
 
-  A pose whose rotation block is no rotation (an untracked frame's zeros)
-  maps to zeros with a 1 in the corner; NaN stays NaN.
+  Not ``scipy.spatial.transform.RigidTransform``: that accepts proper rotations
+  only, while camera frames met here may be left-handed (a flipped axis) and
+  untracked frames are zeros; the closed form inverts any orthonormal block and
+  maps zeros to zeros.
   """
-  from scipy.spatial.transform import RigidTransform  # noqa: PLC0415
-  T = np.asarray(T, np.float64)
-  flat = T.reshape(-1, 4, 4)
-  good = _is_rotation(flat[:, :3, :3]) & np.isfinite(flat[:, :3, 3]).all(-1)
-  out = np.zeros_like(flat)
-  out[:, 3, 3] = 1.0
-  if good.any():
-    out[good] = RigidTransform.from_matrix(flat[good]).inv().as_matrix()
-  out[~np.isfinite(flat).all((-1, -2))] = np.nan
-  return out.reshape(T.shape)
+  R = np.swapaxes(T[..., :3, :3], -1, -2)
+  out = np.zeros_like(T)
+  out[..., :3, :3] = R
+  out[..., :3, 3] = -np.einsum("...ij,...j->...i", R, T[..., :3, 3])
+  out[..., 3, 3] = 1.0
+  return out
 
 
 def quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
