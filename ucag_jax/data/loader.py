@@ -79,7 +79,9 @@ class LoaderConfig:
     text_len: instruction bytes kept.
     min_length: episodes shorter than this many frames are excluded.
     domain_weights: ``((domain, weight), ...)``; domains absent from the data
-      are ignored, the rest renormalised. Default: equal per domain present.
+      are ignored, the rest renormalised. Default: half the samples single-arm
+      (the suites' first rung and most of the default mixture), the rest shared
+      by the bimanual, humanoid and human domains; ``()``: equal per domain.
     colour_jitter: amplitude of brightness/contrast/saturation jitter (0 = off).
     paraphrase_prob: probability of replacing the instruction by a paraphrase.
     view_aug_prob: probability that a simulated sample's view 0 is re-rendered
@@ -97,7 +99,8 @@ class LoaderConfig:
   horizon: int = layout.HORIZON
   text_len: int = schema.TEXT_BYTES
   min_length: int = 8
-  domain_weights: tuple[tuple[str, float], ...] = ()
+  domain_weights: tuple[tuple[str, float], ...] = (("single_arm", 0.5), ("bimanual", 0.15), ("humanoid", 0.15),
+                                                   ("human", 0.2))
   colour_jitter: float = 0.1
   paraphrase_prob: float = 0.5
   view_aug_prob: float = 0.25

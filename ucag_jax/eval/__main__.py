@@ -89,8 +89,13 @@ def main(argv=None) -> int:
   params = cfg = None
   ckpt = "-"
   if a.mode != "oracle":
-    ckpt_path = resolve_ckpt(a.ckpt)
-    params, cfg, ckpt = policies.load_checkpoint(ckpt_path)
+    from ucag_jax.train import checkpoint as ckpt_lib  # noqa: PLC0415
+    try:
+      ckpt_path = resolve_ckpt(a.ckpt)
+      params, cfg, ckpt = policies.load_checkpoint(ckpt_path)
+    except ckpt_lib.CheckpointError as e:  # a missing or damaged checkpoint: one line, no traceback
+      print(f"eval: error: {e}", file=sys.stderr)
+      return 1
   size = cfg.image_size if cfg is not None else (a.image_size or 64)
   n_ep = a.episodes or (suites.FULL_EPISODES if a.full else QUICK_EPISODES)
   max_steps = a.max_steps or (None if a.full else QUICK_MAX_STEPS)

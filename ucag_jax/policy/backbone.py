@@ -15,8 +15,9 @@ instruction embedding at every block, so the maps can light up the named
 object. A 1×1 conv makes ``n_keypoints`` maps whose spatial softmax gives
 expected (x, y) keypoints; with the global-average-pooled features they form
 the view's feature vector. The instruction is encoded from its UTF-8 bytes:
-byte embedding → two width-3 1-D convs (character n-grams) → masked max-pool,
-so paraphrases and unseen words still give an embedding. Tokens
+byte embedding plus a byte-position embedding (word order matters: which
+cube goes on which) → two width-3 1-D convs (character n-grams) → masked
+max-pool, so paraphrases and unseen words still give an embedding. Tokens
 (``hidden``): per view ``n_keypoints`` keypoint tokens (dense of (x, y) + a
 keypoint and a view embedding) and one view token; one instruction token.
 ``query_feats``: an MLP of [view vectors, instruction (, proprio)] plus the H
@@ -264,7 +265,8 @@ def conv_spec(cfg: PolicyConfig) -> dict:
   d, ch, nk, K = cfg.width, tuple(cfg.conv_channels), cfg.n_keypoints, cfg.n_views
   dt_ = cfg.text_width
   p = {
-      "text": {"byte_emb": nn.embedding_spec(256, dt_, std=1.0),
+      "text": {"byte_emb": nn.embedding_spec(256, dt_, std=1.0), "pos": nn.Init((cfg.text_len, dt_)),
+               # the byte position (word order); zero at init: a checkpoint without it is the same model
                "conv1": nn.dense_spec(TEXT_CONV_WIDTH * dt_, dt_), "conv2": nn.dense_spec(TEXT_CONV_WIDTH * dt_, dt_),
                "out": nn.dense_spec(dt_, d), "norm": nn.layernorm_spec(d)},
       "stem": nn.conv_spec(3, ch[0]), "stem_gn": nn.groupnorm_spec(ch[0]),
@@ -289,10 +291,15 @@ def init_conv(key, cfg: PolicyConfig) -> dict:
 
 
 def text_embedding(params: dict, cfg: PolicyConfig, text_BxL: jax.Array, text_mask_BxL: jax.Array) -> jax.Array:
-  """``(B, D)`` instruction embedding of the conv backbone (bytes → n-gram convs → masked max-pool)."""
+  """``(B, D)`` instruction embedding of the conv backbone (bytes + positions → n-gram convs → masked
+  max-pool). The byte positions keep word order ("stack the red cube on the green cube" is not the
+  same as the other way round); params without ``pos`` (checkpoints from before it) run without."""
   dt = cfg.dtype
   m_BxL = jnp.asarray(text_mask_BxL, bool)
-  x = jnp.where(m_BxL[..., None], nn.embedding_apply(params["byte_emb"], text_BxL, jnp.float32), 0.0)
+  x = nn.embedding_apply(params["byte_emb"], text_BxL, jnp.float32)
+  if "pos" in params:
+    x = x + params["pos"]["table"][None, :x.shape[1]]
+  x = jnp.where(m_BxL[..., None], x, 0.0)
   x = jax.nn.gelu(nn.conv1d_same(x, params["conv1"], TEXT_CONV_WIDTH, dt).astype(jnp.float32))
   x = jax.nn.gelu(nn.conv1d_same(x, params["conv2"], TEXT_CONV_WIDTH, dt).astype(jnp.float32))
   # Masked max over bytes; an empty instruction gives zeros (no -inf leaks).

@@ -66,7 +66,7 @@ class StageDefaults:
 DEFAULTS = {
     (0, "tiny"): StageDefaults(steps=1000, lr_backbone=2e-3, lr_action=1e-3, batch_size=32),
     (0, "base"): StageDefaults(steps=10_000, lr_backbone=1e-3, lr_action=5e-4, batch_size=256),
-    (1, "tiny"): StageDefaults(steps=500, lr_backbone=3e-4, lr_action=1e-3, batch_size=16),
+    (1, "tiny"): StageDefaults(steps=1000, lr_backbone=1e-3, lr_action=1e-3, batch_size=32),
     (2, "tiny"): StageDefaults(steps=300, lr_backbone=3e-4, lr_action=1e-3, batch_size=32),
     (3, "tiny"): StageDefaults(steps=300, lr_backbone=1e-4, lr_action=3e-4, batch_size=16),
     (1, "base"): StageDefaults(steps=20_000, lr_backbone=2e-4, lr_action=5e-4, batch_size=128),
