@@ -142,8 +142,6 @@ def _label(env, state, obs, task, image_size: int):
   Ks = np.asarray(obs.K, np.float64)
   adr = scene.static.object_qpos_adr
   B = qpos.shape[0]
-  O = len(scene.objects)
-  K = T_wc.shape[1]
   out = {k: [] for k in ("target_px", "target_cam", "target_mask", "objects_cam", "named_index", "instructions")}
   import jax  # noqa: PLC0415
   for b in range(B):
@@ -160,7 +158,6 @@ def _label(env, state, obs, task, image_size: int):
     out["objects_cam"].append(p_cam[0])
     out["named_index"].append(i)
     out["instructions"].append(task.instructions(params))
-  del O, K
   return out
 
 
@@ -270,6 +267,16 @@ def load_set(path: str) -> GroundSet:
                      instructions=instr, **arrays)
 
 
+def _empty(B: int, K: int, S: int, L: int) -> dict:
+  """The fields of a :class:`GroundBatch` of these sizes, zero and masked (every sample valid)."""
+  return dict(rgb=np.zeros((B, K, S, S, 3), np.uint8), view_mask=np.zeros((B, K), bool),
+              text=np.zeros((B, L), np.uint8), text_mask=np.zeros((B, L), bool),
+              proprio=np.zeros((B, layout.COMMAND_DIM), np.float32),
+              proprio_mask=np.zeros((B, layout.COMMAND_DIM), bool),
+              target_px=np.zeros((B, K, 2), np.float32), target_cam=np.zeros((B, K, 3), np.float32),
+              target_mask=np.zeros((B, K), bool), sample_valid=np.ones(B, bool))
+
+
 def _shift(rng: np.random.Generator, rgb_KxSxSx3: np.ndarray, max_px: int) -> tuple[np.ndarray, np.ndarray]:
   """Random-shift augmentation (DrQ): pad by edge replication, crop back; returns the shift (dx, dy) px."""
   if max_px <= 0:
@@ -316,12 +323,7 @@ class GroundLoader:
     rng = np.random.default_rng([self.seed, int(step), 7])
     B, K = self.batch_size, self.n_views
     S = self.sets[0].rgb.shape[2]
-    out = dict(rgb=np.zeros((B, K, S, S, 3), np.uint8), view_mask=np.zeros((B, K), bool),
-               text=np.zeros((B, self.text_len), np.uint8), text_mask=np.zeros((B, self.text_len), bool),
-               proprio=np.zeros((B, layout.COMMAND_DIM), np.float32),
-               proprio_mask=np.zeros((B, layout.COMMAND_DIM), bool),
-               target_px=np.zeros((B, K, 2), np.float32), target_cam=np.zeros((B, K, 3), np.float32),
-               target_mask=np.zeros((B, K), bool), sample_valid=np.ones(B, bool))
+    out = _empty(B, K, S, self.text_len)
     which = rng.integers(0, len(self.sets), B)
     for b in range(B):
       gs = self.sets[int(which[b])]
@@ -341,15 +343,12 @@ class GroundLoader:
     return GroundBatch(**out)
 
 
-def eval_batches(gs: GroundSet, batch_size: int, n_views: int = 2, text_len: int = schema.TEXT_BYTES,
-                 heldout_phrases: bool = False):
-  """Unaugmented batches over a whole set in order, with each sample's first paraphrase
-  (``heldout_phrases``: the caller's own instruction list in ``gs.instructions``).
+def eval_batches(gs: GroundSet, batch_size: int, n_views: int = 2, text_len: int = schema.TEXT_BYTES):
+  """Unaugmented batches over a whole set in order, with each sample's first paraphrase.
 
   Yields:
     ``(GroundBatch, idx)`` with ``idx (n,)`` the set rows of the batch's first n samples.
   """
-  del heldout_phrases
   N = len(gs)
   K = n_views
   S = gs.rgb.shape[2]
@@ -358,12 +357,8 @@ def eval_batches(gs: GroundSet, batch_size: int, n_views: int = 2, text_len: int
     n = len(idx)
     B = batch_size
     k = min(K, gs.rgb.shape[1])
-    out = dict(rgb=np.zeros((B, K, S, S, 3), np.uint8), view_mask=np.zeros((B, K), bool),
-               text=np.zeros((B, text_len), np.uint8), text_mask=np.zeros((B, text_len), bool),
-               proprio=np.zeros((B, layout.COMMAND_DIM), np.float32),
-               proprio_mask=np.zeros((B, layout.COMMAND_DIM), bool),
-               target_px=np.zeros((B, K, 2), np.float32), target_cam=np.zeros((B, K, 3), np.float32),
-               target_mask=np.zeros((B, K), bool), sample_valid=np.arange(B) < n)
+    out = _empty(B, K, S, text_len)
+    out["sample_valid"] = np.arange(B) < n
     out["rgb"][:n, :k] = gs.rgb[idx, :k]
     out["view_mask"][:n, :k] = gs.view_mask[idx, :k]
     for j, i in enumerate(idx):

@@ -265,7 +265,7 @@ def conv_spec(cfg: PolicyConfig) -> dict:
   d, ch, nk, K = cfg.width, tuple(cfg.conv_channels), cfg.n_keypoints, cfg.n_views
   dt_ = cfg.text_width
   p = {
-      "text": {"byte_emb": nn.embedding_spec(256, dt_, std=1.0), "pos": nn.Init((cfg.text_len, dt_)),
+      "text": {"byte_emb": nn.embedding_spec(256, dt_, std=1.0), "pos": {"table": nn.Init((cfg.text_len, dt_))},
                # the byte position (word order); zero at init: a checkpoint without it is the same model
                "conv1": nn.dense_spec(TEXT_CONV_WIDTH * dt_, dt_), "conv2": nn.dense_spec(TEXT_CONV_WIDTH * dt_, dt_),
                "out": nn.dense_spec(dt_, d), "norm": nn.layernorm_spec(d)},
