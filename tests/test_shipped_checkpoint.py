@@ -28,3 +28,17 @@ def test_shipped_checkpoint_loads_and_predicts():
   assert g.shape == (B, cfg.horizon, 30) and u.shape == (B, cfg.horizon, 80)
   assert np.isfinite(np.asarray(g)).all() and np.isfinite(np.asarray(u)).all()
   assert not np.asarray(u)[:, :, ~slot_mask[0]].any()  # zero outside the embodiment's slots
+
+
+def test_shipped_checkpoint_looks_at_the_named_cube():
+  """Its grounding head finds the named cube on unseen pick_cube layouts (a learning threshold),
+  and the checkpoint records the eval mode it works in."""
+  from ucag_jax.data import grounding
+  from ucag_jax.eval import policies, probe
+  from ucag_jax.train import checkpoint as ckpt
+  params, cfg, _ = policies.load_checkpoint(_PATH)
+  assert ckpt.read_meta(_PATH)["config"]["eval_mode"]["mode"] in ("learned", "analytic")
+  rep = probe.grounding_report(params, cfg, ["panda"], n_per_task=8, seed_base=grounding.HELDOUT_SEED_BASE + 777,
+                               cache_dir=None, tasks=["pick_cube"])
+  s = rep["panda"]["pick_cube"]
+  assert s["n"] == 8 and s["err_m_mean"] < 0.06 and s["right_object"] >= 0.75, s

@@ -62,7 +62,8 @@ def main(argv=None) -> int:
   ap.add_argument("--full", action="store_true")
   ap.add_argument("--episodes", type=int, default=None)
   ap.add_argument("--tasks", default=None, help="comma-separated task names: only these items of the suites")
-  ap.add_argument("--mode", default="learned", choices=("learned", "analytic", "oracle"))
+  ap.add_argument("--mode", default=None, choices=("learned", "analytic", "oracle"),
+                  help="default: the checkpoint's recorded eval_mode (config['eval_mode']), else learned")
   ap.add_argument("--k", type=int, default=5, help="chunk steps executed before re-planning (learned modes)")
   ap.add_argument("--max-steps", type=int, default=None)
   ap.add_argument("--videos", type=int, default=1, help="episodes per item written as mp4")
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
   chosen = suites.resolve(a.suite)
   params = cfg = None
   ckpt = "-"
-  if a.mode != "oracle":
+  if a.mode != "oracle":  # (None: read from the checkpoint below)
     from ucag_jax.train import checkpoint as ckpt_lib  # noqa: PLC0415
     try:
       ckpt_path = resolve_ckpt(a.ckpt)
@@ -96,6 +97,11 @@ def main(argv=None) -> int:
     except ckpt_lib.CheckpointError as e:  # a missing or damaged checkpoint: one line, no traceback
       print(f"eval: error: {e}", file=sys.stderr)
       return 1
+    if a.mode is None:  # the mode the checkpoint says it works in (e.g. no trained translator yet)
+      rec = (ckpt_lib.read_meta(ckpt).get("config") or {}).get("eval_mode", {})
+      a.mode = rec.get("mode", "learned") if isinstance(rec, dict) else "learned"
+      if a.mode != "learned":
+        print(f"eval: mode {a.mode}, as {ckpt} records: {rec.get('why', '')}", file=sys.stderr)
   size = cfg.image_size if cfg is not None else (a.image_size or 64)
   n_ep = a.episodes or (suites.FULL_EPISODES if a.full else QUICK_EPISODES)
   max_steps = a.max_steps or (None if a.full else QUICK_MAX_STEPS)

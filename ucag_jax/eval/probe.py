@@ -50,14 +50,16 @@ def _apply(cfg, stage: int):
 
 
 def grounding_report(params, cfg, embodiments: Sequence[str], n_per_task: int = 50, batch_size: int = 64,
-                     seed_base: int = grounding.HELDOUT_SEED_BASE) -> dict:
+                     seed_base: int = grounding.HELDOUT_SEED_BASE, cache_dir: str | None = grounding.CACHE_DIR,
+                     tasks: Sequence[str] | None = None) -> dict:
   """``{embodiment: {"all": score, task: score, ...}}`` of the grounding head on held-out renders
   (:func:`ucag_jax.data.grounding.score`; the renders are cached on disk after the first call)."""
   apply0 = _apply(cfg, 0)
   pred = lambda p, b: apply0(p, b)["ground_pred"]  # noqa: E731
   out = {}
   for emb in embodiments:
-    gs = grounding.render_set(emb, n_per_task, seed_base=seed_base, image_size=cfg.image_size, verbose=False)
+    gs = grounding.render_set(emb, n_per_task, seed_base=seed_base, image_size=cfg.image_size, verbose=False,
+                              cache_dir=cache_dir, tasks=tasks)
     ps, ids = [], []
     for b, idx in grounding.eval_batches(gs, batch_size, n_views=cfg.n_views, text_len=cfg.text_len):
       ps.append(np.asarray(pred(params, b))[:len(idx), 0, 2:])
