@@ -61,6 +61,7 @@ import numpy as np
 from ucag_jax import anchors as anchors_lib
 from ucag_jax import geometry
 from ucag_jax import layout
+from ucag_jax.data import grounding as grounding_lib
 from ucag_jax.data import schema
 from ucag_jax.data import views as views_lib
 
@@ -529,16 +530,11 @@ class Loader:
       if named[0] in scene.objects:
         a = scene.static.object_qpos_adr[scene.objects.index(named[0])]
         p_w = np.asarray(ep.qpos[t, a:a + 3], np.float64)
-        for k in range(n_v):
-          if not out["view_mask"][b, k]:
-            continue
-          uv, front = _project_px(T_wc[0, k], Ks[k], p_w[None])
-          T_cw = np.linalg.inv(T_wc[0, k])
-          uvn = uv[0] / meta.image_size
-          ok = bool(front[0]) and bool(((uvn >= 0) & (uvn <= 1)).all())
-          out["target_px"][b, k] = uvn if ok else 0.0
-          out["target_cam"][b, k] = T_cw[:3, :3] @ p_w + T_cw[:3, 3]
-          out["target_mask"][b, k] = ok and bool(fv[t])
+        p_cam, uvn, vis = grounding_lib.project(T_wc[0, :n_v], Ks[:n_v], p_w[None], meta.image_size)
+        ok = vis[:, 0] & out["view_mask"][b, :n_v] & bool(fv[t])
+        out["target_px"][b, :n_v] = np.where(ok[:, None], uvn[:, 0], 0.0)
+        out["target_cam"][b, :n_v] = np.where(out["view_mask"][b, :n_v, None], p_cam[:, 0], 0.0)
+        out["target_mask"][b, :n_v] = ok
 
     # Random shift of every view; the pixel labels move with it.
     if cfg.shift_px > 0:
