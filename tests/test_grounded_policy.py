@@ -98,6 +98,25 @@ def test_no_proprio_reaches_the_motion_head_by_default(backbone):
   assert grad_norm(U.tiny_cfg(backbone=backbone, use_proprio=True)) > 0.0
 
 
+@pytest.mark.parametrize("backbone", ["conv", "vit"])
+def test_proprio_blocks_let_only_those_slots_through(backbone):
+  """With proprio_blocks=hands, d g_pred / d proprio is zero on every other slot, nonzero on a hand slot."""
+  from ucag_jax import layout
+  batch = U.as_jax(U.random_batch())
+  hands = layout.command_block_mask(("left_hand", "right_hand"))
+  batch = batch.replace(proprio_mask=jnp.ones_like(batch.proprio_mask))
+  cfg = U.tiny_cfg(backbone=backbone, use_proprio=True, proprio_blocks=("left_hand", "right_hand"))
+  params = model.init_policy(jax.random.PRNGKey(1), cfg)
+  f = lambda p: model.policy_apply(params, batch.replace(proprio=p), cfg, stage=1)["g_pred"].sum()  # noqa: E731
+  g = np.abs(np.asarray(jax.grad(f)(batch.proprio)))
+  assert g[:, ~hands].max() == 0.0
+  assert g[:, hands].max() > 0.0
+  with pytest.raises(ValueError, match="unknown command block"):
+    U.tiny_cfg(use_proprio=True, proprio_blocks=("gripper",))
+  with pytest.raises(ValueError, match="needs use_proprio"):
+    U.tiny_cfg(proprio_blocks=("left_hand",))
+
+
 def test_proprio_dropout_drops_whole_samples():
   cfg = U.tiny_cfg(use_proprio=True, proprio_dropout=1.0)
   params = model.init_policy(jax.random.PRNGKey(1), cfg)

@@ -138,8 +138,11 @@ def vit_spec(cfg: PolicyConfig) -> dict:
 
 
 def _proprio_in(cfg: PolicyConfig, obs: "Observation", train: bool, key) -> jax.Array:
-  """``(B, 160)`` [proprio·mask, mask]; with ``proprio_dropout`` in training, whole samples zeroed."""
+  """``(B, 160)`` [proprio·mask, mask]; slots outside ``cfg.proprio_blocks`` (when given) masked;
+  with ``proprio_dropout`` in training, whole samples zeroed."""
   pm_Bx80 = jnp.asarray(obs.proprio_mask, bool)
+  if cfg.proprio_blocks:
+    pm_Bx80 = pm_Bx80 & jnp.asarray(layout.command_block_mask(cfg.proprio_blocks))
   if train and key is not None and cfg.proprio_dropout > 0:
     keep_B = jax.random.uniform(key, pm_Bx80.shape[:1]) >= cfg.proprio_dropout
     pm_Bx80 = pm_Bx80 & keep_B[:, None]

@@ -53,6 +53,11 @@ class PolicyConfig:
       default: the translator gets the state, the motion head must look.
     proprio_dropout: with ``use_proprio``, the share of training samples whose
       proprio is dropped (zero and masked).
+    proprio_blocks: with ``use_proprio``, the command blocks (``layout.CMD_BLOCKS``
+      names) whose proprio the backbone sees; the other slots are masked out.
+      ``()``: every block. ``("left_hand", "right_hand")`` gives only the
+      gripper/hand state: what the image shows least reliably (is the grasp
+      closed yet?) without the arm joints that invite copying the state.
     pos_emb: "learned" or "sincos" position embeddings (patches and bytes).
     dropout: residual dropout in the encoders when ``train`` with a key.
     motion_mult: motion head hidden width / width (paper: 2560 → 5120, so 2).
@@ -92,6 +97,7 @@ class PolicyConfig:
   horizon: int = layout.HORIZON
   use_proprio: bool = False
   proprio_dropout: float = 0.0
+  proprio_blocks: tuple = ()
   pos_emb: str = "learned"
   dropout: float = 0.0
   motion_mult: int = 2
@@ -109,6 +115,7 @@ class PolicyConfig:
   def __post_init__(self):
     # A list (e.g. read back from a checkpoint's JSON) becomes a tuple: the config stays hashable.
     object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
+    object.__setattr__(self, "proprio_blocks", tuple(str(b) for b in self.proprio_blocks))
 
     def need(ok, msg):
       if not ok:
@@ -132,6 +139,9 @@ class PolicyConfig:
     need(self.text_layers >= 0, f"text_layers must be >= 0, got {self.text_layers}")
     need(0.0 <= self.dropout < 1.0, f"dropout must be in [0, 1), got {self.dropout}")
     need(0.0 <= self.proprio_dropout <= 1.0, f"proprio_dropout must be in [0, 1], got {self.proprio_dropout}")
+    unknown = [b for b in self.proprio_blocks if b not in layout.CMD_BLOCKS]
+    need(not unknown, f"proprio_blocks: unknown command block(s) {unknown}; known: {list(layout.CMD_BLOCKS)}")
+    need(not self.proprio_blocks or self.use_proprio, "proprio_blocks needs use_proprio=True")
     chans = tuple(self.conv_channels)
     need(len(chans) >= 1 and all(int(c) >= 1 for c in chans), f"conv_channels must be positive, got {chans}")
     need(all(int(c) % self.gn_groups == 0 for c in chans),
