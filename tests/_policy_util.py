@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ucag_jax import anchors
 from ucag_jax import geometry
 from ucag_jax import layout
 from ucag_jax.data import schema
@@ -52,6 +53,8 @@ def random_batch(seed: int = 0, nan_masked: bool = False) -> schema.Batch:
     gm = layout.family_motion_mask(fam, camera_moves=(fam == "human_hand"))
     f["g_mask"][i] = gm
     f["cmd_mask"][i] = sm
+    if emb != "human_hand":
+      _, f["hand_open"][i], f["hand_closed"][i] = anchors.hand_maps(emb)
   f["g_mask"][0, -5:] = False  # chunk running past the episode end
   f["cmd_mask"][0, -5:] = False
   f["state"] = f["proprio"].copy()

@@ -95,6 +95,10 @@ def test_domain_masks(mixture_loader):
   # Single arm: exactly the single-arm blocks of commands, the left-arm block of motion.
   want = layout.command_mask("panda")
   assert (b.slot_mask[arm] == want).all()
+  # The hand map the analytic prior uses: the panda's finger (slot 20) opens to 0.04 m; none for the human.
+  hand = layout.CMD_BLOCKS["left_hand"].start
+  assert (b.hand_open[arm][:, hand] == np.float32(0.04)).all() and not b.hand_closed[arm].any()
+  assert not b.hand_open[human].any() and not b.hand_open[arm][:, ~want].any()
   assert not b.cmd_mask[arm][..., ~want].any() and b.cmd_mask[arm][..., want].any()
   right = slice(layout.BLOCK, 2 * layout.BLOCK)
   assert not b.g_mask[arm][..., right].any() and b.g_mask[arm][..., :9].any()

@@ -188,25 +188,34 @@ def test_predict_equals_stage3():
   np.testing.assert_array_equal(m[1, 0], layout.family_motion_mask("bimanual"))
 
 
-def test_analytic_prior_path_is_translate_plus_residual():
-  cfg = U.tiny_cfg(prior="analytic")
+@pytest.mark.parametrize("prior_hands", [True, False])
+def test_analytic_prior_path_is_translate_plus_residual(prior_hands):
   params, batch = U.params(prior="analytic"), U.random_batch()
-  # With the output layer zeroed the chunk is the analytic translation itself, except the hand
-  # slots, which hold the current state (no robot geometry maps γ to hand joints).
+  # With the output layer zeroed the chunk is the analytic translation itself. The hand slots get
+  # closed + γ (open - closed) from each sample's hand map (prior_hands), else hold the current state.
   p0 = jax.tree.map(lambda x: x, params)
   p0["action_head"]["out"] = jax.tree.map(jnp.zeros_like, params["action_head"]["out"])
-  f = U.jit_apply(2, prior="analytic")
+  f = U.jit_apply(2, prior="analytic", prior_hands=prior_hands)
   cmd0 = np.asarray(f(p0, U.as_jax(batch))["cmd_pred"])
   hand = np.zeros(80, bool)
   hand[20:30] = hand[50:60] = True
 
-  def ref(g, m, s, sm, T, J):
-    u = ucag_jax.translate(jnp.where(m, g, 0.0), s, T, J, state_mask=sm, motion_mask=m)[0]
-    return jnp.where(hand & sm, s, u)
+  def ref(g, m, s, sm, T, J, ho, hc):
+    if not prior_hands:
+      ho = hc = jnp.zeros_like(ho)
+    u = ucag_jax.translate(jnp.where(m, g, 0.0), s, T, J, state_mask=sm, motion_mask=m, hand_open=ho,
+                           hand_closed=hc)[0]
+    return jnp.where(hand & sm & (ho == hc), s, u)
 
-  u = U.fast_jit(jax.vmap(ref))(batch.g, batch.g_mask, batch.state, batch.slot_mask, batch.T_base_cam, batch.J)
+  u = U.fast_jit(jax.vmap(ref))(batch.g, batch.g_mask, batch.state, batch.slot_mask, batch.T_base_cam, batch.J,
+                                batch.hand_open, batch.hand_closed)
   # float32 damped least squares (λ = 5 mm on a rank-7 task) is sensitive to op order.
   np.testing.assert_allclose(cmd0[:2], u[:2], atol=2e-3)
+  # The panda's finger slot (20) follows γ (slot 8 of the motion, clipped to [0, 1]) through its 0.04 m map.
+  gam = np.where(batch.g_mask[0, :, 8], batch.g[0, :, 8], np.nan)
+  want = 0.04 * np.clip(gam, 0, 1) if prior_hands else np.full_like(gam, batch.state[0, 20])
+  ok = np.isfinite(want)
+  np.testing.assert_allclose(cmd0[0, ok, 20], want[ok], atol=1e-5)
   cmd = np.asarray(f(params, U.as_jax(batch))["cmd_pred"])
   assert np.isfinite(cmd).all() and np.abs(cmd - cmd0).max() > 2e-2
 

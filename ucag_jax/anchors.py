@@ -104,6 +104,27 @@ def anchor_site_names(emb: registry.Embodiment, prefix: str = "") -> tuple[str, 
   return tuple(prefix + n for n in names)
 
 
+def hand_maps(embodiment: Union[str, registry.Embodiment]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """The γ → hand-joint map of an embodiment, in the command layout (no model is loaded).
+
+  Returns:
+    ``hand_slot (2, 80)`` bool (the hand slots of each manipulator),
+    ``hand_open (80,)`` and ``hand_closed (80,)`` float64 joint values at γ = 1
+    and γ = 0 (zero outside the hand slots).
+  """
+  emb = _get_embodiment(embodiment)
+  hand_slot = np.zeros((2, layout.COMMAND_DIM), bool)
+  h_open = np.zeros(layout.COMMAND_DIM)
+  h_closed = np.zeros(layout.COMMAND_DIM)
+  for m, (side, man) in enumerate(zip(("left", "right"), emb.manipulators)):
+    start = layout.CMD_BLOCKS[f"{side}_hand"].start
+    for i in range(len(man.hand_joints)):
+      hand_slot[m, start + i] = True
+      h_open[start + i] = man.hand_open[i]
+      h_closed[start + i] = man.hand_closed[i]
+  return hand_slot, h_open, h_closed
+
+
 def robot_geometry(embodiment: Union[str, registry.Embodiment], model: mujoco.MjModel | None = None,
                    prefix: str = "", chain: kinematics.Chain | None = None) -> RobotGeometry:
   """Build the :class:`RobotGeometry` of an embodiment.
@@ -153,15 +174,7 @@ def robot_geometry(embodiment: Union[str, registry.Embodiment], model: mujoco.Mj
     slot_adr[s] = model.jnt_qposadr[jid]
     if model.jnt_limited[jid]:
       lo[s], hi[s] = model.jnt_range[jid]
-  hand_slot = np.zeros((2, layout.COMMAND_DIM), bool)
-  h_open = np.zeros(layout.COMMAND_DIM)
-  h_closed = np.zeros(layout.COMMAND_DIM)
-  for m, (side, man) in enumerate(zip(("left", "right"), emb.manipulators)):
-    start = layout.CMD_BLOCKS[f"{side}_hand"].start
-    for i in range(len(man.hand_joints)):
-      hand_slot[m, start + i] = True
-      h_open[start + i] = man.hand_open[i]
-      h_closed[start + i] = man.hand_closed[i]
+  hand_slot, h_open, h_closed = hand_maps(emb)
   return RobotGeometry(
       chain=chain, arm_valid=np.arange(2) < len(emb.manipulators), q_slot=q_slot,
       q_to_slot=q_to_slot, q_default=q_default, command_mask=cmask, slot_qpos_adr=slot_adr,

@@ -260,6 +260,18 @@ def colour_jitter(rng: np.random.Generator, rgb_KxSxSx3: np.ndarray, amount: flo
   return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
 
 
+@functools.lru_cache(maxsize=None)
+def _hand_maps(embodiment: str) -> tuple[np.ndarray, np.ndarray]:
+  """``(hand_open (80,), hand_closed (80,))`` float32 of a registered embodiment; zeros for a name the
+  registry does not know (an adapter's human or foreign robot: no hand map, the prior holds its state)."""
+  from ucag_jax import embodiments  # noqa: PLC0415
+  if embodiment not in embodiments.names():
+    z = np.zeros(layout.COMMAND_DIM, np.float32)
+    return z, z
+  _, h_open, h_closed = anchors_lib.hand_maps(embodiment)
+  return h_open.astype(np.float32), h_closed.astype(np.float32)
+
+
 def _project_px(T_world_cam: np.ndarray, K: np.ndarray, p_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   """``uv (..., 2)`` pixels and ``in_front (...)`` of world points ``(..., 3)`` in one camera."""
   T_cam_world = np.linalg.inv(T_world_cam)
@@ -494,6 +506,7 @@ class Loader:
     out["J"][b] = ep.J[t]
     out["geo_valid"][b] = bool(ep.base_valid) and bool(ep.J_valid) and fv[t]
     out["slot_mask"][b] = ep.command_mask
+    out["hand_open"][b], out["hand_closed"][b] = _hand_maps(meta.embodiment)
     out["domain"][b] = schema.domain_index(meta.domain)
     out["sample_valid"][b] = True
     out["weight"][b] = cfg.decision_weight if t < cfg.decision_frames else 1.0

@@ -257,6 +257,9 @@ class Batch:
     J: ``(B, 2, 9, 80)`` float32 anchor Jacobian at t.
     geo_valid: ``(B,)`` bool, ``T_base_cam`` and ``J`` exist (robots).
     slot_mask: ``(B, 80)`` bool command slots of the sample's embodiment.
+    hand_open, hand_closed: ``(B, 80)`` float32 hand-joint values of the
+      sample's embodiment at γ = 1 / γ = 0 (``anchors.hand_maps``); zero
+      outside its hand slots and for embodiments the registry does not know.
     anchor_px: ``(B, K, 2, 2, 2)`` float32 pixel coordinates (u, v) of p0, p1
       of each arm in each view at t, divided by S (in [0, 1]); anchor_px_mask
       ``(B, K, 2, 2)`` bool (False behind the camera, outside the image, or
@@ -287,6 +290,8 @@ class Batch:
   J: np.ndarray
   geo_valid: np.ndarray
   slot_mask: np.ndarray
+  hand_open: np.ndarray
+  hand_closed: np.ndarray
   anchor_px: np.ndarray
   anchor_px_mask: np.ndarray
   target_px: np.ndarray
@@ -310,7 +315,8 @@ def batch_shapes(batch_size: int, n_views: int, image_size: int, horizon: int = 
       "cmd": ((B, H, layout.COMMAND_DIM), f32), "cmd_mask": ((B, H, layout.COMMAND_DIM), b1),
       "state": ((B, layout.COMMAND_DIM), f32), "T_base_cam": ((B, 4, 4), f32),
       "J": ((B, 2, 9, layout.COMMAND_DIM), f32), "geo_valid": ((B,), b1),
-      "slot_mask": ((B, layout.COMMAND_DIM), b1), "anchor_px": ((B, K, 2, 2, 2), f32),
+      "slot_mask": ((B, layout.COMMAND_DIM), b1), "hand_open": ((B, layout.COMMAND_DIM), f32),
+      "hand_closed": ((B, layout.COMMAND_DIM), f32), "anchor_px": ((B, K, 2, 2, 2), f32),
       "anchor_px_mask": ((B, K, 2, 2), b1), "target_px": ((B, K, 2), f32), "target_cam": ((B, K, 3), f32),
       "target_mask": ((B, K), b1), "domain": ((B,), np.dtype(np.int32)), "sample_valid": ((B,), b1),
       "weight": ((B,), f32),

@@ -71,7 +71,8 @@ class LearnedPolicy:
     g, cmd = model_lib.predict(
         ctx["params"], cfg, rgb=_views(obs.rgb, cfg.n_views), view_mask=_views(obs.view_mask, cfg.n_views),
         text=ctx["text"], text_mask=ctx["text_mask"], proprio=obs.proprio, proprio_mask=obs.proprio_mask,
-        T_base_cam=obs.T_base_cam[:, 0], J=obs.J, slot_mask=slot)
+        T_base_cam=obs.T_base_cam[:, 0], J=obs.J, slot_mask=slot, hand_open=robot.hand_open,
+        hand_closed=robot.hand_closed)
     if self.mode == "analytic":
       mm = model_lib.default_motion_mask(slot, cfg.horizon)
       cmd, _ = jax.vmap(lambda g_, s, T, J, m: translation.translate(g_, (s, robot.command_mask), T, J,
@@ -133,6 +134,7 @@ def load_checkpoint(path: str):
     raise ckpt_lib.CheckpointError(f"{ck.path} stores no policy config (config['policy']); cannot rebuild "
                                    "the model")
   fields = {f.name for f in dataclasses.fields(config_lib.PolicyConfig)}
+  saved = {"prior_hands": False, **saved}  # made before the field: its translator was trained without the map
   try:
     cfg = config_lib.PolicyConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in saved.items()
                                      if k in fields})

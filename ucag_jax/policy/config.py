@@ -68,6 +68,11 @@ class PolicyConfig:
     prior: "none" (the translator predicts commands as state + Δ) or
       "analytic" (``ucag_jax.translate`` is an extra input and the output is
       a residual on it).
+    prior_hands: the analytic prior maps γ to the hand joints with each
+      sample's ``hand_open`` / ``hand_closed`` (the learned translator then
+      starts from the analytic one's grasp); False: the prior holds the hands
+      at their state and the residual must learn the map (checkpoints made
+      before this field load with False).
     vlm_features: feed the pooled backbone features to the translator in stage 3.
     stage3_stop_grad: stop the gradient of L_cmd into the motion head's g in
       stage 3. Default False: the paper optimises both jointly, with the
@@ -106,6 +111,7 @@ class PolicyConfig:
   action_heads: int = 8
   n_pool_queries: int = 8
   prior: str = "none"
+  prior_hands: bool = True
   vlm_features: bool = True
   stage3_stop_grad: bool = False
   aux_heads: int = 4

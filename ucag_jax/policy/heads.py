@@ -74,26 +74,34 @@ def motion_head_apply(params: dict, cfg: PolicyConfig, query_feats_BxHxD: jax.Ar
 
 
 # ---- analytic prior ------------------------------------------------------------------------
-def analytic_prior(g_BxHx30, g_mask_BxHx30, state_Bx80, slot_mask_Bx80, T_Bx4x4, J_Bx2x9x80) -> jax.Array:
+def analytic_prior(g_BxHx30, g_mask_BxHx30, state_Bx80, slot_mask_Bx80, T_Bx4x4, J_Bx2x9x80,
+                   hand_open_Bx80=None, hand_closed_Bx80=None) -> jax.Array:
   """``ucag_jax.translate`` over the batch, with ``slot_mask`` as the embodiment mask.
 
-  Without a robot geometry the translator can map γ to no hand joints, so the
-  hand slots (``layout.CMD_BLOCKS`` left/right_hand) hold the current state,
-  as in the "none" prior; no joint limits are applied. The learned residual
-  adds the hands' motion and the limits.
+  With ``hand_open`` / ``hand_closed`` (each sample's γ → hand-joint map,
+  ``anchors.hand_maps``), the hand slots get ``closed + γ (open - closed)``
+  as in ``translate(..., robot=...)``; a hand slot whose map is empty
+  (open == closed) and every hand slot without the maps hold the current
+  state, as in the "none" prior. No joint limits are applied. The learned
+  residual adds what the prior misses and the limits.
 
   Returns:
     ``(B, H, 80)`` float32, zero outside ``slot_mask``.
   """
-  hand = layout.command_block_mask(("left_hand", "right_hand"))
-
-  def one(g, m, s, sm, T, J):
-    u, _ = translation.translate(g, s, T, J, state_mask=sm, motion_mask=m)
-    return jnp.where(jnp.asarray(hand) & sm, s, u)
-
+  hand = jnp.asarray(layout.command_block_mask(("left_hand", "right_hand")))
   f32 = jnp.float32
+  B = state_Bx80.shape[0]
+  if hand_open_Bx80 is None:
+    hand_open_Bx80 = hand_closed_Bx80 = jnp.zeros((B, layout.COMMAND_DIM), f32)
+
+  def one(g, m, s, sm, T, J, ho, hc):
+    mapped = hand & sm & (ho != hc)
+    u, _ = translation.translate(g, s, T, J, state_mask=sm, motion_mask=m, hand_open=ho, hand_closed=hc)
+    return jnp.where(hand & sm & ~mapped, s, u)
+
   return jax.vmap(one)(g_BxHx30.astype(f32), g_mask_BxHx30, state_Bx80.astype(f32), slot_mask_Bx80,
-                       T_Bx4x4.astype(f32), J_Bx2x9x80.astype(f32))
+                       T_Bx4x4.astype(f32), J_Bx2x9x80.astype(f32), jnp.asarray(hand_open_Bx80, f32),
+                       jnp.asarray(hand_closed_Bx80, f32))
 
 
 # ---- action head ---------------------------------------------------------------------------
@@ -146,7 +154,8 @@ def pool_features(params: dict, cfg: PolicyConfig, hidden_BxNxD: jax.Array, hidd
 def action_head_apply(params: dict, cfg: PolicyConfig, *, g: jax.Array, g_mask: jax.Array, state: jax.Array,
                       slot_mask: jax.Array, T_base_cam: jax.Array, J: jax.Array,
                       geo_valid: Optional[jax.Array] = None, hidden: Optional[jax.Array] = None,
-                      hidden_mask: Optional[jax.Array] = None, train: bool = False, key=None) -> jax.Array:
+                      hidden_mask: Optional[jax.Array] = None, hand_open: Optional[jax.Array] = None,
+                      hand_closed: Optional[jax.Array] = None, train: bool = False, key=None) -> jax.Array:
   """Motion chunk + embodiment geometry (+ pooled context) → command chunk.
 
   Args:
@@ -162,6 +171,8 @@ def action_head_apply(params: dict, cfg: PolicyConfig, *, g: jax.Array, g_mask: 
     geo_valid: ``(B,)`` bool, T and J exist (default all True).
     hidden, hidden_mask: ``(B, N, D)``, ``(B, N)`` backbone states to pool;
       None (stage 2) gives zero pooled tokens that are masked out.
+    hand_open, hand_closed: ``(B, 80)`` γ → hand-joint maps for the analytic
+      prior (used when ``cfg.prior_hands``; None: hands hold their state).
     train, key: dropout in the fusion encoder.
 
   Returns:
@@ -186,7 +197,8 @@ def action_head_apply(params: dict, cfg: PolicyConfig, *, g: jax.Array, g_mask: 
   step_BxHxd = step_BxHxd + params["step_pos"]["table"].astype(dt)[:H]
   base_BxHx80 = jnp.broadcast_to(state_Bx80[:, None, :], (B, H, layout.COMMAND_DIM))
   if cfg.prior == "analytic":
-    base_BxHx80 = analytic_prior(g_BxHx30, g_mask, state_Bx80, slot_mask_Bx80, T_Bx4x4, J_Bx2x9x80)
+    maps = (hand_open, hand_closed) if cfg.prior_hands and hand_open is not None else (None, None)
+    base_BxHx80 = analytic_prior(g_BxHx30, g_mask, state_Bx80, slot_mask_Bx80, T_Bx4x4, J_Bx2x9x80, *maps)
     dprior_BxHx80 = jnp.where(slot_mask_Bx80[:, None, :], base_BxHx80 - state_Bx80[:, None, :], 0.0)
     step_BxHxd = step_BxHxd + _proj_apply(params["prior"], dprior_BxHx80 / STATE_SCALE, dt)
   tokens = [step_BxHxd + type_Tx1xd[0]]

@@ -91,7 +91,8 @@ def policy_apply(params: dict, batch, cfg: PolicyConfig, *, stage: int, train: b
     out["ground_pred"] = backbone_lib.ground_head_apply(params["ground_head"], cfg, feats)
     return out
   geo = dict(state=batch.state, slot_mask=batch.slot_mask, T_base_cam=batch.T_base_cam, J=batch.J,
-             geo_valid=batch.geo_valid)
+             geo_valid=batch.geo_valid, hand_open=getattr(batch, "hand_open", None),
+             hand_closed=getattr(batch, "hand_closed", None))
   if stage == 2:
     out["cmd_pred"] = heads.action_head_apply(params["action_head"], cfg, g=batch.g, g_mask=batch.g_mask,
                                               train=train, key=k_act, **geo)
@@ -127,7 +128,8 @@ def default_motion_mask(slot_mask_Bx80: jax.Array, horizon: int) -> jax.Array:
 
 
 def predict(params: dict, cfg: PolicyConfig, *, rgb, view_mask, text, text_mask, proprio, proprio_mask,
-            T_base_cam, J, slot_mask, state=None, motion_mask=None) -> tuple[jax.Array, jax.Array]:
+            T_base_cam, J, slot_mask, state=None, motion_mask=None, hand_open=None,
+            hand_closed=None) -> tuple[jax.Array, jax.Array]:
   """Closed-loop inference: observation + embodiment geometry → motion and commands.
 
   Args:
@@ -141,6 +143,9 @@ def predict(params: dict, cfg: PolicyConfig, *, rgb, view_mask, text, text_mask,
     state: ``(B, 80)`` translator reference state (default: ``proprio``).
     motion_mask: ``(30,)``, ``(H, 30)`` or ``(B, H, 30)`` bool motion channels
       the translator may read (default :func:`default_motion_mask`).
+    hand_open, hand_closed: ``(80,)`` or ``(B, 80)`` the embodiment's γ → hand
+      joint map (``RobotGeometry.hand_open`` / ``hand_closed``) for the
+      analytic prior; None: the prior holds the hands at their state.
 
   Returns:
     ``g_pred (B, H, 30)`` and ``cmd_pred (B, H, 80)`` float32 (zero outside
@@ -156,10 +161,14 @@ def predict(params: dict, cfg: PolicyConfig, *, rgb, view_mask, text, text_mask,
   bb = backbone_lib.get_backbone(cfg)
   feats = bb.apply(params["backbone"], cfg, obs)
   g_pred = heads.motion_head_apply(params["motion_head"], cfg, feats.query_feats)
+  maps = {}
+  if hand_open is not None and hand_closed is not None:
+    maps = {k: jnp.broadcast_to(jnp.asarray(v, jnp.float32), (B, layout.COMMAND_DIM))
+            for k, v in (("hand_open", hand_open), ("hand_closed", hand_closed))}
   cmd_pred = heads.action_head_apply(params["action_head"], cfg, g=g_pred, g_mask=motion_mask,
                                      state=proprio if state is None else state, slot_mask=slot_mask,
                                      T_base_cam=T_base_cam, J=J, hidden=feats.hidden,
-                                     hidden_mask=feats.hidden_mask)
+                                     hidden_mask=feats.hidden_mask, **maps)
   return g_pred, cmd_pred
 
 

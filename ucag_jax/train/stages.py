@@ -274,8 +274,9 @@ def finished(cfg: TrainConfig) -> Optional[str]:
 def _check_policy_matches(path: str, cfg: TrainConfig, stage: int) -> None:
   saved = ckpt_lib.read_meta(path).get("config", {}).get("policy")
   now = _norm(dataclasses.asdict(cfg.policy_config()))
-  if saved is not None and saved != now:
-    diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+  # A field the checkpoint predates (absent from its saved config) does not count as a difference.
+  diff = sorted(k for k in set(saved or {}) & set(now) if saved.get(k) != now.get(k))
+  if diff:
     raise ckpt_lib.CheckpointError(
         f"{path} was trained with another policy config (differs in {diff}: saved "
         f"{ {k: saved.get(k) for k in diff} }, now { {k: now.get(k) for k in diff} }); retrain stage "
