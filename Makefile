@@ -4,7 +4,7 @@ VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 # XLA's CPU fusion emitters blow up compile/run time of deep kinematic trees
-# (MJX, FK); harmless on GPU. See README "Running on a CPU".
+# (MJX, FK); harmless on GPU. See docs/cpu.md.
 export XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_cpu_use_fusion_emitters=false)
 # XLA's persistent compilation cache for the long-running targets: a second run loads the programs
 # the first one compiled (JAX keys each entry by program, backend and version). JAX_CACHE= turns it off.

@@ -11,6 +11,7 @@
 # ground (stage 0 of the conv backbone on panda renders), then one phase per variant name:
 #   conv            conv backbone, no proprio, from the shared stage 0 (init_from)   (the default)
 #   conv_proprio    conv backbone, proprio into the motion head, from the shared stage 0
+#   conv_hand       conv backbone, only the gripper's proprio (proprio_blocks=hands), from the shared stage 0
 #   conv_noground   conv backbone, no proprio, no stage 0 (only the demonstrations' layouts)
 #   vit             ViT backbone, no proprio, no stage 0
 #   vit_proprio     ViT backbone, proprio (the shipped configuration's shape), no stage 0
@@ -85,6 +86,8 @@ run_phase() {
     ground) ground ;;
     conv) variant conv "init_from=$R/train/ground/stage0" ;;
     conv_proprio) variant conv_proprio "init_from=$R/train/ground/stage0" use_proprio=True ;;
+    conv_hand) variant conv_hand "init_from=$R/train/ground/stage0" use_proprio=True \
+      "proprio_blocks=('left_hand','right_hand')" ;;
     conv_noground) variant conv_noground grounding=False ;;
     vit) variant vit grounding=False backbone=vit ;;
     vit_proprio) variant vit_proprio grounding=False backbone=vit use_proprio=True ;;
@@ -105,5 +108,5 @@ parallel() {
 }
 
 phases=("$@")
-[[ ${#phases[@]} == 0 ]] && phases=(data ground conv conv_proprio conv_noground vit vit_proprio)
+[[ ${#phases[@]} == 0 ]] && phases=(data ground conv conv_hand conv_proprio conv_noground vit vit_proprio)
 for p in "${phases[@]}"; do run_phase "$p"; done
