@@ -88,7 +88,7 @@ def main(argv=None) -> int:
   if "panda" in args.embodiments.split(","):
     seeds = np.arange(args.seeds)
     print(fingerprint("panda", "pick_cube", seeds, start_noise_rad=0.3), flush=True)
-    print(fingerprint("panda", "pick_cube", seeds, action_noise_rad=0.05), flush=True)
+    print(fingerprint("panda", "pick_cube", seeds, action_noise_rad=0.01), flush=True)
   return 0
 
 
