@@ -43,10 +43,13 @@ def _update(h, a) -> None:
   h.update(a.tobytes())
 
 
-def fingerprint(embodiment: str, task_name: str, seeds: np.ndarray, **run_kw) -> str:
-  """``"<emb> <task> <kw> ok k/n sha256"`` of one batch (see the module docstring)."""
+def fingerprint(embodiment: str, task_name: str, seeds: np.ndarray, **run_kw) -> str | None:
+  """``"<emb> <task> <kw> ok k/n sha256"`` of one batch (see the module docstring); None: no plan."""
   env = envs.Env(embodiment, tasks.get_task(task_name), backend="c", image_size=_IMAGE_SIZE)
-  expert = experts.Expert(env)
+  try:
+    expert = experts.Expert(env)
+  except KeyError:  # no expert plan for this task on this embodiment
+    return None
   res = experts.run(env, experts.seed_keys(seeds), seeds=seeds, expert=expert, **run_kw)
   h = hashlib.sha256()
   fr = res.frames
@@ -79,11 +82,9 @@ def main(argv=None) -> int:
     embodiments.get(emb)
     seeds = np.arange(_SEED0.get(emb, 0), _SEED0.get(emb, 0) + args.seeds)
     for task in tasks.tasks_for(emb):
-      try:
-        experts.get_plan(task.name, emb)
-      except KeyError:
-        continue
-      print(fingerprint(emb, task.name, seeds), flush=True)
+      line = fingerprint(emb, task.name, seeds)
+      if line is not None:
+        print(line, flush=True)
       print(f"  done {emb}/{task.name}", file=sys.stderr, flush=True)
   if "panda" in args.embodiments.split(","):
     seeds = np.arange(args.seeds)
