@@ -20,19 +20,15 @@ identical (they must be: the same seeds, a deterministic policy).
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 
 import jax
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(__file__))
-from bench_train import random_batch  # noqa: E402
-
-from ucag_jax.policy import config as pconfig  # noqa: E402
-from ucag_jax.policy import model as model_lib  # noqa: E402
-from ucag_jax.train import loop, losses, optim, sharding  # noqa: E402
+from ucag_jax.data.synthetic import random_batch
+from ucag_jax.policy import config as pconfig
+from ucag_jax.policy import model as model_lib
+from ucag_jax.train import loop, losses, optim, sharding
 
 
 def _fit_steps(cfg, stage: int, devices, global_batch: int, steps: int, timed: int):

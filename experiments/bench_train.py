@@ -22,10 +22,8 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from ucag_jax import layout
-from ucag_jax.data import schema
+from ucag_jax.data.synthetic import random_batch
 from ucag_jax.policy import config as pconfig
 from ucag_jax.policy import model as model_lib
 from ucag_jax.train import loop, losses, optim
@@ -33,30 +31,6 @@ from ucag_jax.train import loop, losses, optim
 #: Dense peak TFLOP/s by device kind and compute dtype (vendor figures, no sparsity).
 PEAKS = {("NVIDIA H100 80GB HBM3", "bfloat16"): 989.0, ("NVIDIA H100 80GB HBM3", "float32"): 66.9,
          ("NVIDIA H200", "bfloat16"): 989.0, ("NVIDIA H200", "float32"): 66.9}
-
-
-def random_batch(B: int, cfg, seed: int = 0) -> schema.Batch:
-  """A batch of the real shapes with random contents and realistic masks (panda slots)."""
-  rng = np.random.default_rng(seed)
-  b = schema.empty_batch(B, cfg.n_views, cfg.image_size, cfg.horizon)
-  slots = layout.command_mask("panda")
-  fill = {
-      "rgb": rng.integers(0, 256, b.rgb.shape, dtype=np.uint8), "view_mask": np.ones(b.view_mask.shape, bool),
-      "text": rng.integers(32, 127, b.text.shape, dtype=np.uint8), "text_mask": np.ones(b.text_mask.shape, bool),
-      "proprio": rng.normal(size=b.proprio.shape).astype(np.float32) * slots,
-      "proprio_mask": np.broadcast_to(slots, b.proprio_mask.shape).copy(),
-      "g": rng.normal(scale=0.01, size=b.g.shape).astype(np.float32),
-      "g_mask": np.broadcast_to(layout.motion_mask("panda"), b.g_mask.shape).copy(),
-      "cmd": rng.normal(size=b.cmd.shape).astype(np.float32) * slots,
-      "cmd_mask": np.broadcast_to(slots, b.cmd_mask.shape).copy(),
-      "state": rng.normal(size=b.state.shape).astype(np.float32) * slots,
-      "T_base_cam": np.broadcast_to(np.eye(4, dtype=np.float32), b.T_base_cam.shape).copy(),
-      "J": rng.normal(scale=0.1, size=b.J.shape).astype(np.float32) * slots,
-      "geo_valid": np.ones(B, bool), "slot_mask": np.broadcast_to(slots, b.slot_mask.shape).copy(),
-      "anchor_px": rng.uniform(size=b.anchor_px.shape).astype(np.float32),
-      "anchor_px_mask": np.ones(b.anchor_px_mask.shape, bool), "sample_valid": np.ones(B, bool),
-  }
-  return b.replace(**fill)
 
 
 def bench(config: str, stage: int, B: int, steps: int, overrides: dict) -> dict:
