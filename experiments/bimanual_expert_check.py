@@ -3,12 +3,13 @@
     python experiments/bimanual_expert_check.py --embodiments aloha arx gr1 --seeds 200 \
         --out experiments/results/expert_success_bimanual_cpu.md
 
-For each embodiment and each task of its family planned in
-:mod:`ucag_jax.data.plans_bimanual`: seeds ``seed0 .. seed0 + seeds - 1``
-(``experts.seed_keys``) in batches of ``--batch``. Each batch is one
-:func:`ucag_jax.data.experts.run` (``record=False``): the plan is vmapped over
+For each embodiment and each task of its family with an expert plan
+(:mod:`ucag_jax.experts.plans`): seeds ``seed0 .. seed0 + seeds - 1``
+(``experts.seed_keys``) in batches of ``--batch``
+(:func:`ucag_jax.experts.success_rate`). Each batch is one
+:func:`ucag_jax.experts.run` (``record=False``): the plan is vmapped over
 the batch, every control step goes through
-:func:`ucag_jax.sim.scripted.robot_command` (``Controller.step``), and an
+:func:`ucag_jax.experts.controller.robot_command` (``Controller.step``), and an
 episode ends once the task's check has held for ``settle_steps`` steps in the
 plan's last phase or at ``phase_end[-1]``; it succeeds if the check holds at
 its end. Images are rendered at a small side (the experts read geometry only).
@@ -22,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import sys
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
@@ -30,16 +30,8 @@ if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
 
 import numpy as np  # noqa: E402
 
-from ucag_jax import embodiments  # noqa: E402
-from ucag_jax.data import plans_bimanual  # noqa: E402
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import expert_success  # noqa: E402  (the shared rate(): one runner for every family)
-
-
-def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_size: int = 8) -> dict:
-  """Roll the expert of ``task_name`` on every seed (C backend); counts, rate, mean steps, failed seeds."""
-  return expert_success.rate(embodiment, task_name, seeds, batch, image_size, backend="c")
+from ucag_jax import experts  # noqa: E402
+from ucag_jax.sim import tasks  # noqa: E402
 
 
 def row(r: dict) -> str:
@@ -61,10 +53,9 @@ def main(argv=None) -> int:
   results = []
   seeds = np.arange(args.seed0, args.seed0 + args.seeds)
   for emb in args.embodiments:
-    family = embodiments.get(emb).family
-    names = [n for n in (args.tasks or plans_bimanual.PLANS) if family in plans_bimanual.FAMILIES.get(n, ())]
+    names = [n for n in (args.tasks or [t.name for t in tasks.tasks_for(emb)]) if experts.has_plan(n, emb)]
     for name in names:
-      r = rate(emb, name, seeds, args.batch)
+      r = experts.success_rate(emb, name, seeds, args.batch, image_size=8, backend="c")
       results.append(r)
       print(row(r), f"  ({r['wall_s']:.0f} s; failed seeds: {r['failed']})", flush=True)
   if args.out:

@@ -21,10 +21,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ucag_jax import experts
 from ucag_jax import layout
 from ucag_jax.data import generate
 from ucag_jax.eval import policies, rollout, suites
-from ucag_jax.sim import envs, scripted, tasks
+from ucag_jax.sim import envs, tasks
 
 
 def trace(env, pol, seeds, steps: int, every: int):
@@ -44,7 +45,7 @@ def trace(env, pol, seeds, steps: int, every: int):
     obs = observe(state)
     if t % every == 0:
       out.append((t, np.asarray(obs.p1_world)[:, 0].copy(), np.asarray(obs.proprio)[:, hand].copy()))
-    chunk, mask = act(ctx, obs, jnp.asarray(t, jnp.int32), scripted.targets_80(env, jnp.asarray(state.ctrl)))
+    chunk, mask = act(ctx, obs, jnp.asarray(t, jnp.int32), experts.targets_80(env, jnp.asarray(state.ctrl)))
     chunk, mask = np.asarray(chunk, np.float64), np.asarray(mask)
     for j in range(pol.k):
       state = env.step_batch(state, chunk[:, j], mask)

@@ -28,7 +28,7 @@ if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
 import numpy as np  # noqa: E402
 
 from ucag_jax import embodiments  # noqa: E402
-from ucag_jax.data import experts  # noqa: E402
+from ucag_jax import experts  # noqa: E402
 from ucag_jax.sim import envs  # noqa: E402
 from ucag_jax.sim import tasks  # noqa: E402
 

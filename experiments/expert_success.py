@@ -4,7 +4,7 @@
     python experiments/expert_success.py --embodiments panda --seeds 40 --start-noise 0.3
 
 ``--start-noise RAD`` starts every episode from a random arm pose near home
-(``experts.run``'s ``start_noise_rad``), ``--action-noise RAD`` perturbs the
+(``ucag_jax.experts.run``'s ``start_noise_rad``), ``--action-noise RAD`` perturbs the
 executed arm targets (``action_noise_rad``).
 
 Seeds 0 .. N-1 (``experts.seed_keys``), rolled in batches; images are rendered
@@ -20,7 +20,6 @@ import os
 import pathlib
 import platform
 import sys
-import time
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
@@ -28,52 +27,9 @@ if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
 
 import numpy as np  # noqa: E402
 
-from ucag_jax.data import experts  # noqa: E402
-from ucag_jax.sim import envs  # noqa: E402
+from ucag_jax import experts  # noqa: E402
+from ucag_jax.experts import success  # noqa: E402
 from ucag_jax.sim import tasks  # noqa: E402
-
-
-def rate(embodiment: str, task_name: str, seeds: np.ndarray, batch: int, image_size: int,
-         backend: str = "c", start_noise_rad: float = 0.0, action_noise_rad: float = 0.0) -> dict:
-  """Roll the expert on every seed; returns counts, rate, mean steps and the failed seeds."""
-  env = envs.Env(embodiment, tasks.get_task(task_name), backend=backend, image_size=image_size)
-  expert = experts.Expert(env)
-  ok, steps, choice = [], [], []
-  t0 = time.time()
-  for i in range(0, len(seeds), batch):
-    s = seeds[i:i + batch]
-    res = experts.run(env, experts.seed_keys(s), record=False, seeds=s, expert=expert,
-                      start_noise_rad=start_noise_rad, action_noise_rad=action_noise_rad)
-    ok.append(res.success)
-    steps.append(res.n_steps)
-    choice.append(np.asarray(res.params.choice))
-  ok, steps, choice = np.concatenate(ok), np.concatenate(steps), np.concatenate(choice)
-  return dict(embodiment=embodiment, task=task_name, episodes=len(seeds), successes=int(ok.sum()),
-              rate=float(ok.mean()), mean_steps=float(steps[ok].mean()) if ok.any() else float("nan"),
-              failed=seeds[~ok].tolist(), wall_s=time.time() - t0, by_object=_by_object(task_name, choice, ok))
-
-
-#: Humanoid tasks: ``choice[0]`` is the object (``tasks._HU_OBJECTS`` order).
-_HUMANOID_OBJECTS = ("bread", "carton")
-
-
-def _by_object(task_name: str, choice: np.ndarray, ok: np.ndarray) -> dict:
-  """``{object: (successes, episodes)}`` for the humanoid tasks (choice slot 0), else empty."""
-  if tasks.get_task(task_name).family != "humanoid":
-    return {}
-  return {o: (int(ok[choice[:, 0] == k].sum()), int((choice[:, 0] == k).sum()))
-          for k, o in enumerate(_HUMANOID_OBJECTS)}
-
-
-def table(rows: list[dict]) -> str:
-  by_obj = any(r.get("by_object") for r in rows)
-  lines = ["| embodiment | task | episodes | successes | rate | mean steps |" + (" per object |" if by_obj else ""),
-           "|---|---|---:|---:|---:|---:|" + ("---|" if by_obj else "")]
-  for r in rows:
-    cell = ", ".join(f"{o} {k}/{n}" for o, (k, n) in r.get("by_object", {}).items())
-    lines.append(f"| {r['embodiment']} | {r['task']} | {r['episodes']} | {r['successes']} | {r['rate']:.1%} | "
-                 f"{r['mean_steps']:.1f} |" + (f" {cell} |" if by_obj else ""))
-  return "\n".join(lines)
 
 
 def main(argv=None):
@@ -95,18 +51,16 @@ def main(argv=None):
   for emb in args.embodiments.split(","):
     names = wanted or [t.name for t in tasks.tasks_for(emb)]
     for name in names:
-      try:
-        experts.get_plan(name, emb)
-      except KeyError:
+      if not experts.has_plan(name, emb):
         print(f"skip {emb}/{name}: no plan", file=sys.stderr)
         continue
-      r = rate(emb, name, seeds, args.batch, args.image_size, start_noise_rad=args.start_noise,
-               action_noise_rad=args.action_noise)
+      r = experts.success_rate(emb, name, seeds, args.batch, args.image_size, start_noise_rad=args.start_noise,
+                               action_noise_rad=args.action_noise)
       rows.append(r)
       print(f"{emb}/{name}: {r['successes']}/{r['episodes']} ({r['wall_s']:.0f} s)"
             + (f" failed seeds {r['failed']}" if args.show_failed and r["failed"] else ""), file=sys.stderr,
             flush=True)
-  md = table(rows)
+  md = success.table(rows)
   print(md)
   if args.out:
     head = (f"# Scripted expert success (C MuJoCo backend, CPU)\n\n"

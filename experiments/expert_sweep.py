@@ -1,14 +1,16 @@
-"""Expert success under variants of a plan module's tuning constants, variants run in parallel.
+"""Expert success under variants of a plan's tuned constants, variants run in parallel.
 
     python experiments/expert_sweep.py VARIANTS.jsonl --embodiment gr1 --task handover_object \\
         --seeds 200 --jobs 8 --out runs/sweep
 
 ``VARIANTS.jsonl``: one JSON object a line, ``{"name": "push25", "set":
-{"_HU_PUSH_M": [0.025, 0.0]}}``; each ``set`` entry replaces a module-level
-constant of ``--module`` (default ``ucag_jax.data.plans_bimanual``) before the
-expert is built (the plans read their constants when they are traced), with
-the constant's own dtype and shape (a mismatch is an error). A variant with
-an empty ``set`` is the plan as committed: put one in as the baseline.
+{"push_m": [0.025, 0.0]}}``; each ``set`` entry replaces a field of the
+plan's tuning dataclass (``HandoverTuning`` for the handover; a dotted key
+such as ``"humanoid.tilt_rad"`` reaches a nested one) through
+``ucag_jax.experts.tuning.override`` (``dataclasses.replace``, the field's
+own type and shape; a mismatch is an error), and the expert is built with
+that tuning (``Expert(env, tuning=...)``). A variant with an empty ``set``
+is the plan as committed: put one in as the baseline.
 
 A variant's ``"seeds"`` key, a list of seeds, replaces the range: an
 episode's outcome does not depend on the batch it runs in (the C backend
@@ -17,21 +19,20 @@ episodes (say, loaves set down turned > 56 deg) is screened on those seeds
 alone, with the baseline on the same list; its rate on a full range still
 decides.
 
-Each variant runs in its own process (fresh module state) pinned to
-``--cores-per-job`` CPU cores, rolls seeds ``seed_offset .. seed_offset +
-seeds - 1`` (a variant's own ``"seed_offset"`` key overrides the flag) with
-the C backend (``experiments/expert_success.py``'s
-``rate``) and writes ``OUT/NAME.json``; a variant whose file exists is
-skipped (the sweep resumes). At the end a table of every variant in OUT,
-best first, is printed. Selecting the best of many variants on one seed
-set overstates its rate: check the winner on other seeds (``--seed-offset``).
+Each variant runs in its own process pinned to ``--cores-per-job`` CPU
+cores, rolls seeds ``seed_offset .. seed_offset + seeds - 1`` (a variant's
+own ``"seed_offset"`` key overrides the flag) with the C backend
+(:func:`ucag_jax.experts.success_rate`) and writes ``OUT/NAME.json``; a
+variant whose file exists is skipped (the sweep resumes). At the end a table
+of every variant in OUT, best first, is printed. Selecting the best of many
+variants on one seed set overstates its rate: check the winner on other
+seeds (``--seed-offset``).
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import importlib
 import json
 import os
 import pathlib
@@ -42,71 +43,24 @@ import time
 import numpy as np
 
 
-def coerce_overrides(module_name: str, overrides: dict) -> dict:
-  """``overrides`` as values of the module constants' own types (arrays: same dtype and shape).
-
-  Raises:
-    KeyError: the module has no such constant.
-    ValueError / TypeError: a value that does not fit the constant.
-  """
-  mod = importlib.import_module(module_name)
-  out = {}
-  for key, value in overrides.items():
-    if not hasattr(mod, key):
-      raise KeyError(f"{module_name} has no constant {key!r}")
-    old = getattr(mod, key)
-    if isinstance(old, np.ndarray):
-      new = np.asarray(value, old.dtype)
-      if new.shape != old.shape:
-        raise ValueError(f"{key}: shape {new.shape} given, the constant has {old.shape}")
-    elif isinstance(old, (bool, int, float)):
-      new = type(old)(value)
-    else:
-      raise TypeError(f"{key}: only numpy arrays and numbers can be overridden, not {type(old).__name__}")
-    out[key] = new
-  return out
-
-
-_VARIANT_KEYS = {"name", "set", "seed_offset", "seeds"}
-
-
-def check_variant(module_name: str, variant: dict) -> None:
-  """Raise ``ValueError`` (or :func:`coerce_overrides`' errors) for a variant line that cannot run:
-  no name, unknown keys, an empty or non-integer ``seeds`` list (or one given with a
-  ``seed_offset``), a constant that does not fit."""
-  name = variant.get("name")
-  if not isinstance(name, str) or not name:
-    raise ValueError(f"variant {variant!r}: give it a non-empty string 'name'")
-  if set(variant) - _VARIANT_KEYS:
-    raise ValueError(f"variant {name!r}: unknown keys {sorted(set(variant) - _VARIANT_KEYS)} "
-                     f"(known: {sorted(_VARIANT_KEYS)})")
-  if "seeds" in variant and "seed_offset" in variant:
-    raise ValueError(f"variant {name!r}: give 'seeds' or 'seed_offset', not both")
-  if "seeds" in variant:
-    seeds = variant["seeds"]
-    if not isinstance(seeds, list) or not seeds or not all(isinstance(x, int) and x >= 0 for x in seeds):
-      raise ValueError(f"variant {name!r}: 'seeds' must be a non-empty list of integers >= 0")
-    if len(set(seeds)) != len(seeds):
-      raise ValueError(f"variant {name!r}: 'seeds' repeat")
-  coerce_overrides(module_name, variant.get("set", {}))
-
-
-def apply_overrides(module_name: str, overrides: dict) -> None:
-  """Replace module-level constants of ``module_name`` (:func:`coerce_overrides`)."""
-  mod = importlib.import_module(module_name)
-  for key, value in coerce_overrides(module_name, overrides).items():
-    setattr(mod, key, value)
+def _spec_tuning(embodiment: str, task: str):
+  """The tuned constants of the plan of ``task`` on ``embodiment`` (what the variants change)."""
+  from ucag_jax import experts  # noqa: PLC0415  (imported here: the parent process only checks lines)
+  tuning = experts.get(task, embodiment).tuning
+  if tuning is None:
+    raise ValueError(f"the plan of {task!r} on {embodiment!r} has no tuned constants to vary")
+  return tuning
 
 
 def _worker(args) -> None:
-  """One variant in this process: apply, roll, write the JSON (``args.one``: the variant's line)."""
+  """One variant in this process: build its tuning, roll, write the JSON (``args.one``: the variant's line)."""
+  from ucag_jax import experts  # noqa: PLC0415
+  from ucag_jax.experts import tuning as tuning_lib  # noqa: PLC0415
   variant = json.loads(args.one)
-  apply_overrides(args.module, variant.get("set", {}))
-  sys.path.insert(0, str(pathlib.Path(__file__).parent))
-  import expert_success  # noqa: PLC0415
+  tuning = tuning_lib.check_variant(_spec_tuning(args.embodiment, args.task), variant)
   offset = int(variant.get("seed_offset", args.seed_offset))
   seeds = np.asarray(variant["seeds"], np.int64) if "seeds" in variant else np.arange(offset, offset + args.seeds)
-  r = expert_success.rate(args.embodiment, args.task, seeds, args.batch, args.image_size)
+  r = experts.success_rate(args.embodiment, args.task, seeds, args.batch, args.image_size, tuning=tuning)
   r.update(name=variant["name"], set=variant.get("set", {}), seed_offset=None if "seeds" in variant else offset)
   out = pathlib.Path(args.out) / f"{variant['name']}.json"
   tmp = out.with_suffix(".tmp")
@@ -134,7 +88,6 @@ def _table(out: pathlib.Path) -> str:
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   ap.add_argument("variants", help="JSON lines: {name, set}")
-  ap.add_argument("--module", default="ucag_jax.data.plans_bimanual")
   ap.add_argument("--embodiment", default="gr1")
   ap.add_argument("--task", default="handover_object")
   ap.add_argument("--seeds", type=int, default=200)
@@ -153,8 +106,10 @@ def main(argv=None):
     return
   lines = [ln for ln in pathlib.Path(args.variants).read_text().splitlines() if ln.strip()]
   variants = [json.loads(ln) for ln in lines]
+  from ucag_jax.experts import tuning as tuning_lib  # noqa: PLC0415
+  base = _spec_tuning(args.embodiment, args.task)
   for v in variants:  # fail early, here, on a misspelt constant or a wrong shape
-    check_variant(args.module, v)
+    tuning_lib.check_variant(base, v)
   names = [v["name"] for v in variants]
   if len(set(names)) != len(names):
     raise ValueError(f"{args.variants}: variant names repeat")
@@ -168,7 +123,7 @@ def main(argv=None):
 
   def launch(item, slot):
     v, ln = item
-    cmd = [sys.executable, __file__, args.variants, "--one", ln, "--module", args.module,
+    cmd = [sys.executable, __file__, args.variants, "--one", ln,
            "--embodiment", args.embodiment, "--task", args.task, "--seeds", str(args.seeds),
            "--seed-offset", str(args.seed_offset), "--batch", str(args.batch),
            "--image-size", str(args.image_size), "--out", str(out)]

@@ -9,10 +9,12 @@ import pytest
 
 from ucag_jax import geometry
 from ucag_jax import layout
-from ucag_jax.data import experts
+from ucag_jax import experts
 from ucag_jax.data import schema
+from ucag_jax.experts import hand as hand_lib
+from ucag_jax.experts import registry
+from ucag_jax.experts import script as script_lib
 from ucag_jax.sim import envs
-from ucag_jax.sim import scripted
 from ucag_jax.sim import tasks
 
 SEEDS = [0, 1, 2, 3]
@@ -42,12 +44,14 @@ def hand_pick():
 def test_every_single_arm_task_has_a_plan_for_panda_and_the_hand():
   for emb in ("panda", "human_hand"):
     for task in tasks.tasks_for(emb):
-      assert callable(experts.get_plan(task.name, emb))
+      spec = experts.get(task.name, emb)
+      assert callable(spec.plan) and spec.task == task.name and spec.tuning is not None
 
 
 def test_unknown_task_or_family_gives_a_clear_error():
   with pytest.raises(KeyError, match="no expert plan for task 'lift_tray' on 'panda'"):
-    experts.get_plan("lift_tray", "panda")
+    experts.get("lift_tray", "panda")
+  assert not experts.has_plan("lift_tray", "panda") and experts.has_plan("lift_tray", "aloha")
   with pytest.raises(KeyError, match="unknown task 'fly_away'"):
     experts.register("fly_away", "single_arm")
   with pytest.raises(ValueError, match="unknown embodiment family 'octopus'"):
@@ -56,36 +60,46 @@ def test_unknown_task_or_family_gives_a_clear_error():
     experts.Expert(envs.Env("panda", tasks.get_task("lift_tray"), backend="c", image_size=8))
 
 
-def test_replan_phase_is_validated():
-  with pytest.raises(ValueError, match="replan_phase must be >= 1"):
-    experts.register("pick_cube", "humanoid", replan_phase=0)
-  assert experts.get_replan_phase("pick_cube", "panda") is None
+def test_replan_and_end_phases_are_names():
+  with pytest.raises(ValueError, match="named by non-empty strings"):
+    experts.register("pick_cube", "humanoid", replan_phases=(3,))
+  with pytest.raises(ValueError, match="repeat"):
+    experts.register("pick_cube", "humanoid", replan_phases=("lift", "lift"))
+  with pytest.raises(ValueError, match="end_phase must be a phase name"):
+    experts.register("pick_cube", "humanoid", end_phase=2)
+  with pytest.raises(TypeError, match="frozen dataclass"):
+    experts.register("pick_cube", "humanoid", tuning={"above_m": 0.1})
+  assert registry._phase_names(None) == () and registry._phase_names("lift") == ("lift",)
+  spec = experts.get("pick_cube", "panda")
+  assert spec.replan_phases == () and spec.end_phase is None
 
 
 def test_end_phase_is_validated_and_sets_the_step_a_success_may_end_the_episode(monkeypatch):
   """``end_phase`` k: a settled success ends the episode from phase k's first step on (default: the
   last phase's). Its effect on a run: tests/test_plans_humanoid.py (the handover's second attempt)."""
-  with pytest.raises(ValueError, match="end_phase must be >= 0"):
-    experts.register("pick_cube", "humanoid", end_phase=-1)
   env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
-  assert experts.get_end_phase("pick_cube", "panda") is None
+  spec = experts.get("pick_cube", "panda")
   expert = experts.Expert(env)
   state = env.reset_batch(experts.seed_keys(SEEDS[:2]))
   scripts = expert.scripts(state, env.observe(state))
   ends = np.asarray(scripts.phase_end)
   np.testing.assert_array_equal(expert.end_start(scripts), ends[:, -2])
-  for k, want in ((2, ends[:, 1]), (0, np.zeros(2))):
-    monkeypatch.setitem(experts._END, ("pick_cube", "single_arm"), k)
-    assert experts.Expert(env).end_phase == k
+  assert scripts.phase_names == ("above", "descend", "approach", "close", "lift")
+  for name, want in (("approach", ends[:, 1]), ("above", np.zeros(2))):
+    monkeypatch.setitem(registry._SPECS, ("pick_cube", "single_arm"), dataclasses.replace(spec, end_phase=name))
+    assert experts.Expert(env).end_phase == name
     np.testing.assert_array_equal(experts.Expert(env).end_start(scripts), want)
-  monkeypatch.setitem(experts._END, ("pick_cube", "single_arm"), ends.shape[1])
-  with pytest.raises(ValueError, match="has only"):
+  monkeypatch.setitem(registry._SPECS, ("pick_cube", "single_arm"), dataclasses.replace(spec, end_phase="hover"))
+  with pytest.raises(KeyError, match="no phase 'hover'"):
     experts.Expert(env).end_start(scripts)
 
 
 def test_registering_a_task_twice_raises():
   with pytest.raises(ValueError, match="already registered"):
     experts.register("pick_cube", "single_arm")(lambda *a: None)
+  spec = experts.get("pick_cube", "panda")
+  experts.register("pick_cube", "single_arm", tuning=spec.tuning)(spec.plan)  # the same plan again: fine
+  assert experts.get("pick_cube", "panda") == spec
 
 
 def test_splice_keeps_the_phases_before_the_replan():
@@ -97,31 +111,23 @@ def test_splice_keeps_the_phases_before_the_replan():
                                    yaw_target_rad=jnp.array([yaw, yaw + 1.0]))
     return jax.tree_util.tree_map(lambda x: x[None], s)
   old, new = batched(0.0, 1.0, 0.1), batched(10.0, 0.0, 0.5)
-  out = experts._splice_from(old, new, 1)
+  out = script_lib.splice_from(old, new, 1)
   np.testing.assert_allclose(out.target_world[0, :, 0, 0], [0.0, 11.0])
   np.testing.assert_allclose(out.gamma[0, :, 0], [1.0, 0.0])
   np.testing.assert_allclose(out.yaw_target_rad[0], [0.5, 1.5])
   np.testing.assert_array_equal(out.phase_end, old.phase_end)
 
 
-def test_replan_phases_are_normalised_and_validated():
-  assert experts._replan_phases(None) == () and experts._replan_phases(3) == (3,)
-  assert experts._replan_phases((9, 4)) == (4, 9)
-  with pytest.raises(ValueError, match="must be >= 1"):
-    experts._replan_phases((2, 0))
-  with pytest.raises(ValueError, match="repeat"):
-    experts._replan_phases((2, 2))
-
-
 def test_several_replan_phases_replan_in_order_keeping_earlier_phases(monkeypatch):
-  """Re-plan phases (2, 4) of panda pick_cube (its targets follow the cube): the re-plan at 2 keeps
-  phases 0-1 of the first plan, the one at 4 keeps phases 0-3 of the first re-plan; run() re-plans
-  at both phases' first steps, in order."""
-  monkeypatch.setitem(experts._REPLAN, ("pick_cube", "single_arm"), (2, 4))
+  """Re-plan phases "approach" and "lift" (2 and 4) of panda pick_cube (its targets follow the cube):
+  the re-plan at 2 keeps phases 0-1 of the first plan, the one at 4 keeps phases 0-3 of the first
+  re-plan; run() re-plans at both phases' first steps, in order."""
+  spec = experts.get("pick_cube", "panda")
+  monkeypatch.setitem(registry._SPECS, ("pick_cube", "single_arm"),
+                      dataclasses.replace(spec, replan_phases=("approach", "lift")))
   env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=S)
   expert = experts.Expert(env)
-  assert expert.replan_phases == (2, 4) and expert.replan_phase == 2
-  assert experts.get_replan_phases("pick_cube", "panda") == (2, 4)
+  assert expert.replan_phases == ("approach", "lift")
   state = env.reset_batch(experts.seed_keys(SEEDS[:1]))
   obs = env.observe(state)
   first = expert.scripts(state, obs)
@@ -137,31 +143,43 @@ def test_several_replan_phases_replan_in_order_keeping_earlier_phases(monkeypatc
       q[0, st.object_qpos_adr[i]] += dx
     return dataclasses.replace(state, qpos=q)
 
-  a = expert.replan(first, moved(0.03), p1, R, phase=2)
-  b = expert.replan(a, moved(-0.02), p1, R, phase=4)
+  a = expert.replan(first, moved(0.03), p1, R, phase="approach")
+  b = expert.replan(a, moved(-0.02), p1, R, phase="lift")
   t0, ta, tb = (np.asarray(s.target_world)[0, :, 0] for s in (first, a, b))
   np.testing.assert_array_equal(ta[:2], t0[:2])
   np.testing.assert_allclose(ta[2:, 0] - t0[2:, 0], 0.03, atol=1e-5)
   np.testing.assert_array_equal(tb[:4], ta[:4])
   np.testing.assert_allclose(tb[4:, 0] - t0[4:, 0], -0.02, atol=1e-5)
   with pytest.raises(ValueError, match="not a re-plan phase"):
-    expert.replan(first, state, p1, R, phase=3)
+    expert.replan(first, state, p1, R, phase="close")
   calls = []
   real = expert.replan
   monkeypatch.setattr(expert, "replan", lambda s, st_, p, r, phase=None: calls.append(phase) or real(s, st_, p, r, phase))
   experts.run(env, experts.seed_keys(SEEDS[:1]), record=False, expert=expert)
-  assert calls == [2, 4]
+  assert calls == ["approach", "lift"]
+  monkeypatch.setitem(registry._SPECS, ("pick_cube", "single_arm"),
+                      dataclasses.replace(spec, replan_phases=("lift", "approach")))
+  with pytest.raises(ValueError, match="not in the order they come"):
+    experts.Expert(env).replan_steps(first)
+  monkeypatch.setitem(registry._SPECS, ("pick_cube", "single_arm"), dataclasses.replace(spec, replan_phases=("above",)))
+  with pytest.raises(ValueError, match="its first phase"):
+    experts.Expert(env).replan_steps(first)
 
 
 def test_script_from_phases_shapes_and_errors():
   p = jnp.array([0.1, 0.2, 0.9])
-  script = experts.script_from_phases([experts.Phase(p, 1.0, 5, align=(True, False)),
+  script = experts.script_from_phases([experts.Phase(p, 1.0, 5, align=(True, False), name="reach"),
                                        experts.Phase(jnp.stack([p, p]), 0.0, 7, max_step_m=0.01)])
   assert script.target_world.shape == (2, 2, 3) and script.gamma.shape == (2, 2)
   np.testing.assert_array_equal(script.phase_end, [5, 12])
   np.testing.assert_array_equal(script.align, [[True, False], [False, False]])
-  np.testing.assert_allclose(script.max_step_m, [scripted.DEFAULT_MAX_STEP_M, 0.01])
-  assert int(scripted.phase_at(script, jnp.asarray(4))) == 0 and int(scripted.phase_at(script, jnp.asarray(5))) == 1
+  np.testing.assert_allclose(script.max_step_m, [script_lib.DEFAULT_MAX_STEP_M, 0.01])
+  assert int(script_lib.phase_at(script, jnp.asarray(4))) == 0 and int(script_lib.phase_at(script, jnp.asarray(5))) == 1
+  assert script.phase_names == ("reach", "") and script.phase_index("reach") == 0
+  with pytest.raises(KeyError, match="no phase ''"):
+    script.phase_index("")
+  with pytest.raises(ValueError, match="phase names repeat"):
+    experts.script_from_phases([experts.Phase(p, 1.0, 5, name="a"), experts.Phase(p, 1.0, 5, name="a")])
   with pytest.raises(ValueError, match="at least one phase"):
     experts.script_from_phases([])
   with pytest.raises(ValueError, match="target_world must have shape"):
@@ -260,7 +278,7 @@ def test_random_start_poses_stay_near_home_within_limits_and_keep_the_layout():
   others = np.setdiff1d(np.arange(env.model.nq), adr)
   np.testing.assert_allclose(np.asarray(noisy.qpos)[:, others], np.asarray(home.qpos)[:, others], atol=1e-9)
   # The arm's actuator targets are the start pose (it holds it), the gripper's are home's.
-  tgt = np.asarray(scripted.targets_80(env, jnp.asarray(noisy.ctrl)))
+  tgt = np.asarray(experts.targets_80(env, jnp.asarray(noisy.ctrl)))
   np.testing.assert_allclose(tgt[:, arm], np.asarray(noisy.qpos)[:, adr], atol=1e-9)
   np.testing.assert_array_equal(np.asarray(noisy.ctrl)[:, ~np.isin(np.arange(env.model.nu), env.slot_act[arm])],
                                 np.asarray(home.ctrl)[:, ~np.isin(np.arange(env.model.nu), env.slot_act[arm])])
@@ -333,7 +351,7 @@ def test_human_hand_episodes_have_no_commands_and_camera_frame_keypoints(hand_pi
 
 def test_human_hand_gripper_label_uses_its_own_open_and_closed_distances(hand_pick):
   env, expert, res = hand_pick
-  closed_m, open_m = scripted.hand_grip_span_m(env.scene)
+  closed_m, open_m = hand_lib.hand_grip_span_m(env.scene)
   assert 0.02 < closed_m < 0.06 < open_m < 0.13
   episodes, _ = experts.to_episodes(env, res, rgb=False, expert=expert)
   for ep in episodes:

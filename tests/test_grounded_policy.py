@@ -140,7 +140,7 @@ def small_set():
 
 def test_grounding_labels_are_the_named_objects_pixels(small_set):
   """At each label's pixel, a geom-id render of the same state shows the named object."""
-  from ucag_jax.data import experts
+  from ucag_jax import experts
   gs = small_set
   S = 64
   for j, name in enumerate(gs.tasks):
@@ -188,7 +188,8 @@ def test_ground_loader_and_score(small_set, tmp_path):
 
 def _reset_episode(seed=5, T=10, S=64):
   """A T-frame episode of one real reset state (panda stack_cubes), with its named object."""
-  from ucag_jax.data import experts, schema
+  from ucag_jax import experts
+  from ucag_jax.data import schema
   env = _env("stack_cubes", S)
   state = env.reset_batch(experts.seed_keys([seed]))
   o = env.observe(state)

@@ -6,8 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ucag_jax.data import experts
-from ucag_jax.data import plans_bimanual
+from ucag_jax import experts
+from ucag_jax.experts.plans import handover
 from ucag_jax.sim import envs
 from ucag_jax.sim import tasks
 
@@ -18,7 +18,7 @@ _SEEDS = {"lift_object": 0, "object_in_box": 0, "tray_to_plate": 1, "handover_ob
 def test_every_humanoid_task_has_a_plan():
   assert sorted(t.name for t in tasks.tasks_for("gr1")) == sorted(_SEEDS)
   for name in _SEEDS:
-    experts.get_plan(name, "gr1")  # raises KeyError when missing
+    experts.get(name, "gr1")  # raises KeyError when missing
 
 
 @pytest.mark.parametrize("name", sorted(_SEEDS))
@@ -38,13 +38,13 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   object's pose at the re-plan; the giver's phases and everything before stay as first planned."""
   env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
   expert = experts.Expert(env)
-  k = plans_bimanual._HU_HANDOVER_REPLAN_PHASE
-  assert expert.replan_phases == experts.get_replan_phases("handover_object", "gr1")
-  assert expert.replan_phases == (plans_bimanual._HU_REDRAG_PHASE, k, plans_bimanual._HU_RETRY_PHASE)
+  assert expert.replan_phases == experts.get("handover_object", "gr1").replan_phases
+  assert expert.replan_phases == ("redrag_above", "receive_above", "retry_above")
   seeds = np.array([_SEEDS["handover_object"]])
   state = env.reset_batch(experts.seed_keys(seeds))
   obs = env.observe(state)
   first = expert.scripts(state, obs)
+  k = first.phase_index("receive_above")
   assert expert.replan_steps(first)[1] == int(np.asarray(first.phase_end)[0, k - 1])
   p1, R = expert.controller.anchors(state, obs)[1], np.asarray(obs.R_world)
   giver = int(np.asarray(state.task.choice)[0, 1])
@@ -55,7 +55,7 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   def replanned_with_object_at(xy):
     q = np.array(state.qpos)
     q[0, adr:adr + 2] = xy
-    return expert.replan(first, dataclasses.replace(state, qpos=q), p1, R, phase=k)
+    return expert.replan(first, dataclasses.replace(state, qpos=q), p1, R, phase="receive_above")
 
   a = replanned_with_object_at((0.10, 0.01))
   b = replanned_with_object_at((0.12, -0.02))
@@ -65,7 +65,7 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   np.testing.assert_allclose(tb[k:, recv, :2] - ta[k:, recv, :2], np.broadcast_to([0.02, -0.03], (len(ta) - k, 2)),
                              atol=1e-6)
   # The object still on the giver's side (the start state): the plan is unchanged.
-  same = expert.replan(first, state, p1, R, phase=k)
+  same = expert.replan(first, state, p1, R, phase="receive_above")
   np.testing.assert_allclose(np.asarray(same.target_world)[0], t0, atol=1e-6)
 
 
@@ -80,12 +80,14 @@ def test_handover_receiver_takes_the_object_again_when_its_first_grasp_fails():
   state = env.reset_batch(experts.seed_keys(seeds))
   scripts = expert.scripts(state, env.observe(state))
   ends = np.asarray(scripts.phase_end)[0]
-  retry = plans_bimanual._HU_RETRY_PHASE
-  assert expert.end_phase == experts.get_end_phase("handover_object", "gr1") < retry
-  np.testing.assert_array_equal(expert.end_start(scripts), ends[expert.end_phase - 1])
+  retry = scripts.phase_index("retry_above")
+  assert expert.end_phase == experts.get("handover_object", "gr1").end_phase == "receive_hold"
+  end = scripts.phase_index(expert.end_phase)
+  assert end < retry
+  np.testing.assert_array_equal(expert.end_start(scripts), ends[end - 1])
   assert res.success.all(), res.success_step
-  assert res.n_steps[0] > ends[retry + 2]  # held only once the second attempt closed the hand
-  assert ends[expert.end_phase - 1] <= res.n_steps[1] < ends[retry - 1]  # the first attempt held, and ended it
+  assert res.n_steps[0] > ends[scripts.phase_index("retry_approach")]  # held only once the second attempt closed
+  assert ends[end - 1] <= res.n_steps[1] < ends[retry - 1]  # the first attempt held, and ended it
 
 
 def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
@@ -105,10 +107,11 @@ def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   scripts = expert.scripts(state, env.observe(state))
   t = expert.replan_steps(scripts)[1]  # the receiver's re-plan
   st = env.scene.static
-  # Carried over low (plans_bimanual._HU_GIVE_CARRY_DZ_M): the loaf's centre stays within 2.5 cm of
-  # its resting height while the giver carries it to the spot (its phase 5).
+  # Carried over low (HandoverTuning.give_carry_dz_m): the loaf's centre stays within 2.5 cm of
+  # its resting height while the giver carries it to the spot (its phase "carry").
   ends = np.asarray(scripts.phase_end)[0]
-  qpos_carry = res.frames["qpos"][0, ends[4]:ends[5]]
+  carry = scripts.phase_index("carry")
+  qpos_carry = res.frames["qpos"][0, ends[carry - 1]:ends[carry]]
   carry_z = np.asarray([st.object_poses(q)[st.object_index("bread"), 2] for q in qpos_carry])
   rest_z = float(np.asarray(st.object_poses(res.frames["qpos"][0, 0]))[st.object_index("bread"), 2])
   assert carry_z.max() - rest_z < 0.025, carry_z.max() - rest_z
@@ -120,3 +123,29 @@ def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   towards_receiver = 1.0 if choice[1] == 1 else -1.0  # the right hand gives: the receiver is at +y
   assert towards_receiver * pose[1] > 0.0, pose[:3]
   assert res.success.all()
+
+
+def test_handover_phases_are_looked_up_by_name(monkeypatch):
+  """A phase row added at the front of the handover shifts every phase by one, and the re-plan,
+  end, carry-tilt and giver-yaw phases with them: each named phase plans the same targets,
+  orientations and openness as before, the re-plan and end steps move by the row's length."""
+  env = envs.Env("gr1", tasks.get_task("handover_object"), backend="c", image_size=8)
+  seeds = np.array([_SEEDS["handover_object"], 5])  # a carton and a loaf
+  state = env.reset_batch(experts.seed_keys(seeds))
+  obs = env.observe(state)
+  expert = experts.Expert(env)
+  before = expert.scripts(state, obs)
+  rows = handover._rows
+  pause_steps = 7
+  monkeypatch.setattr(handover, "_rows", lambda t, g: [handover.Row("pause", pause_steps, g.home_g, 1.0, g.home_r,
+                                                                     1.0, 0.02, g.tilt)] + rows(t, g))
+  longer = experts.Expert(env)
+  after = longer.scripts(state, obs)
+  assert after.phase_names == ("pause",) + before.phase_names
+  for name in expert.replan_phases + (expert.end_phase,) + handover.GIVE_CARRY_PHASES + handover.GIVE_YAW_PHASES:
+    assert after.phase_index(name) == before.phase_index(name) + 1
+  assert longer.replan_steps(after) == tuple(s + pause_steps for s in expert.replan_steps(before))
+  np.testing.assert_array_equal(longer.end_start(after), expert.end_start(before) + pause_steps)
+  for field in ("target_world", "gamma", "max_step_m", "approach_world", "closing_world"):
+    np.testing.assert_allclose(np.asarray(getattr(after, field))[:, 1:], np.asarray(getattr(before, field)),
+                               atol=1e-6, err_msg=field)

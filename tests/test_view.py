@@ -1,21 +1,19 @@
-"""The rollout viewer and the scripted motion: anchor projection, object motion, mp4 + brax HTML."""
+"""The rollout viewer: anchor projection, mp4 + brax HTML (the demo motion: tests/test_expert_controller.py)."""
 
 import base64
 import json
 import re
 import zlib
 
-import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 
 from ucag_jax import anchors as anchors_lib
-from ucag_jax.sim import envs
+from ucag_jax.experts import hand as hand_lib
 from ucag_jax.sim import render
 from ucag_jax.sim import scenes
-from ucag_jax.sim import scripted
 from ucag_jax.sim import view
 
 S = 64  # image side for the projection test (px)
@@ -26,7 +24,7 @@ def _home_anchors_and_camera(name):
   scene = scenes.get_scene(name)
   d = scene.make_data()
   if scene.family == "human_hand":
-    p0, p1 = scripted.hand_anchors(scripted.hand_actuators(scene), d.qpos)
+    p0, p1 = hand_lib.hand_anchors(hand_lib.hand_actuators(scene), d.qpos)
     p0, p1 = np.asarray(p0)[None], np.asarray(p1)[None]
   else:
     robot = scene.robot_geometry()
@@ -68,23 +66,6 @@ def test_home_anchors_project_inside_main_view(name):
   _, _, _, _, uv, front = _project_home(name)
   assert np.all(front)
   assert np.all((uv > 0) & (uv < S)), uv
-
-
-def test_scripted_grasp_moves_a_cube_panda():
-  env = envs.Env("panda", view.HomeTask(), backend="c", image_size=8)
-  ctl = scripted.Controller(env)
-  state = env.reset_batch(jax.random.PRNGKey(0)[None])
-  obs = env.observe(state)
-  scripts = ctl.scripts(state, obs)
-  i = env.scene.object_index(ctl.plans[0].obj)
-  start = np.asarray(env.static.object_poses(state.qpos[0]))[i, :3]
-  n = 60  # above (20) + down (18) + close (12) + 10 steps of lift
-  for t in range(n):
-    state = ctl.step(scripts, state, obs, t)
-    obs = env.observe(state)
-  end = np.asarray(env.static.object_poses(state.qpos[0]))[i, :3]
-  assert np.linalg.norm(end - start) > 0.01, (start, end)
-  assert end[2] > start[2] + 0.01  # lifted, not just nudged
 
 
 def test_main_writes_mp4_html_and_still(tmp_path, capsys):
@@ -136,27 +117,3 @@ def test_brax_states_are_the_mujoco_body_poses():
   assert g >= 0
   np.testing.assert_allclose(rgba[g], scene.model.mat_rgba[scene.model.geom_matid[g]])
   np.testing.assert_array_equal(scene.model.geom_rgba, before)  # the scene's model is untouched
-
-
-def test_hand_ctrl_drives_the_human_hand_anchor_to_its_target():
-  scene = scenes.get_scene("human_hand")
-  acts = scripted.hand_actuators(scene)
-  d = scene.make_data()
-  _, p1 = scripted.hand_anchors(acts, d.qpos)
-  goal = np.asarray(p1) + np.array([0.05, -0.04, -0.03])
-  script = scripted.Script(target_world=jnp.asarray(np.stack([goal, goal]))[None], gamma=jnp.ones((1, 2)),
-                           phase_end=jnp.array([1], jnp.int32), active=jnp.array([True, False]),
-                           yaw_target_rad=jnp.zeros(2), align=jnp.zeros((1, 2), bool))
-  for t in range(30):
-    _, p1 = scripted.hand_anchors(acts, d.qpos)
-    d.ctrl[:] = np.asarray(scripted.hand_ctrl(acts, script, jnp.asarray(t), jnp.asarray(d.ctrl), p1))
-    for _ in range(scenes.N_SUBSTEPS):
-      mujoco.mj_step(scene.model, d)
-  _, p1 = scripted.hand_anchors(acts, d.qpos)
-  assert np.linalg.norm(np.asarray(p1) - goal) < 0.005
-  # FK anchors agree with MuJoCo's sites (kp00; kp04/kp08 midpoint).
-  p0, p1 = scripted.hand_anchors(acts, d.qpos)
-  mujoco.mj_kinematics(scene.model, d)
-  site = lambda n: d.site(scene.robot_prefix + n).xpos
-  np.testing.assert_allclose(p0, site("kp00"), atol=1e-5)
-  np.testing.assert_allclose(p1, 0.5 * (site("kp04") + site("kp08")), atol=1e-5)

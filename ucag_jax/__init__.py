@@ -15,7 +15,9 @@ Public API (everything else is private and may change):
 Subpackages (imported on demand; each lists its own public surface):
 
 * ``ucag_jax.sim`` — scenes, renderer, tasks, ``Env`` (MJX / C MuJoCo), perturbations.
-* ``ucag_jax.data`` — ``schema`` (``Episode``, ``Batch``), ``experts``, ``store``,
+* ``ucag_jax.experts`` — scripted experts: the plan registry (``register``,
+  ``get``), ``Expert``, ``run``, ``to_episodes``, ``success_rate``.
+* ``ucag_jax.data`` — ``schema`` (``Episode``, ``Batch``), ``store``,
   ``generate``, ``loader``, ``adapters``, ``inspect``.
 * ``ucag_jax.policy`` — ``get_config``, ``init_policy``, ``policy_apply``, ``predict``.
 * ``ucag_jax.train`` — ``losses``, ``optim``, ``checkpoint``, ``loop``, ``stages``

@@ -1,1 +1,1 @@
-"""Demonstrations and the data pipeline: schema, experts, store, generation, loader, adapters."""
+"""Demonstrations and the data pipeline: schema, store, generation, loader, adapters (the experts: ``ucag_jax.experts``)."""

@@ -6,7 +6,7 @@
 
 For each embodiment and each of its demonstration tasks
 (:func:`ucag_jax.sim.tasks.demo_tasks_for`), scripted experts
-(:mod:`ucag_jax.data.experts`) run batches of seeded episodes; successful ones
+(:mod:`ucag_jax.experts`) run batches of seeded episodes; successful ones
 are written as HDF5 shards (:mod:`ucag_jax.data.store`), failed ones are
 counted and dropped. The human hand additionally records a *no-depth*
 variant (keypoints in pixels only, 3-D channels masked). The job is
@@ -181,7 +181,7 @@ def plan_jobs(embodiments, episodes: "int | Mixture", per_shard: int, tasks=None
   clean episodes per task and variant, starting at home).
   """
   from ucag_jax import embodiments as emb_lib
-  from ucag_jax.data import experts
+  from ucag_jax import experts
   from ucag_jax.sim import tasks as tasks_lib
   mix = _as_mixture(episodes)
   jobs = []
@@ -190,9 +190,7 @@ def plan_jobs(embodiments, episodes: "int | Mixture", per_shard: int, tasks=None
     for task in tasks_lib.demo_tasks_for(emb):
       if tasks is not None and task.name not in tasks:
         continue
-      try:
-        experts.get_plan(task.name, emb)
-      except KeyError:
+      if not experts.has_plan(task.name, emb):
         _warn_once(f"[data] no expert plan for {task.name!r} on {emb!r}: it has no demonstrations in the mixture")
         continue
       n = mix.episodes_for(emb, task.name, scale)
@@ -254,7 +252,8 @@ def _write_json_atomic(path: pathlib.Path, obj) -> None:
 def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict) -> dict:
   """Make one shard (``job``'s action and start noise); returns its statistics (attempted,
   succeeded, frames, fps, the noise levels). A shard of the same name made another way is replaced."""
-  from ucag_jax.data import experts, store
+  from ucag_jax import experts
+  from ucag_jax.data import store
   from ucag_jax.sim import envs, tasks as tasks_lib
   key = (job.embodiment, job.task)
   if key not in envs_cache:

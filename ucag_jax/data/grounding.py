@@ -199,7 +199,7 @@ def render_set(embodiment: str, n_per_task: int, *, seed_base: int = TRAIN_SEED_
   Returns:
     A :class:`GroundSet` with ``n_per_task · len(tasks)`` samples.
   """
-  from ucag_jax.data import experts  # noqa: PLC0415
+  from ucag_jax import experts  # noqa: PLC0415
   from ucag_jax.sim import envs  # noqa: PLC0415
   from ucag_jax.sim import tasks as tasks_lib  # noqa: PLC0415
   task_objs = (tasks_lib.demo_tasks_for(embodiment) if tasks is None

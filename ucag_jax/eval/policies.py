@@ -9,7 +9,7 @@ batched :class:`~ucag_jax.sim.envs.Obs`, ``t`` the control step, ``targets_80``
 * :class:`LearnedPolicy` — the UCAG-P model (``mode="learned"``: its
   translator; ``mode="analytic"``: the motion head's g through
   ``ucag_jax.translate``).
-* :class:`OraclePolicy` — the scripted expert (:mod:`ucag_jax.data.experts`),
+* :class:`OraclePolicy` — the scripted expert (:mod:`ucag_jax.experts`),
   one step per chunk (k = 1), so a low learned score is the policy's, not the
   harness's.
 """
@@ -86,9 +86,9 @@ class OraclePolicy:
 
   Its scripts are planned once from the start state; a plan registered with
   a ``replan_phase`` (gr1 ``handover_object``) is re-planned by the data
-  generator (:func:`ucag_jax.data.experts.run`) but not here, so the oracle
+  generator (:func:`ucag_jax.experts.run`) but not here, so the oracle
   runs its first plan to the end. Each step's command is the expert controller's
-  (:func:`ucag_jax.sim.scripted.robot_command`).
+  (:func:`ucag_jax.experts.robot_command`).
 
   Raises:
     KeyError: the env's task has no plan on its embodiment.
@@ -99,15 +99,14 @@ class OraclePolicy:
   name = "oracle"
 
   def __init__(self, env):
-    from ucag_jax.data import experts  # noqa: PLC0415
-    from ucag_jax.sim import scripted  # noqa: PLC0415
+    from ucag_jax import experts  # noqa: PLC0415
     if env.scene.family == "human_hand":
       raise ValueError("the oracle drives robots only (the human hand has no command slots)")
     self.expert = experts.Expert(env)
     ctl = self.expert.controller
     robot, view, step_m = env.robot, ctl.view, ctl.max_step_m
-    frozen = scripted.frozen_slots(env.scene.embodiment)
-    self._cmd = jax.vmap(lambda s, t, o, u: scripted.robot_command(s, robot, t, o, u, view, step_m, frozen),
+    frozen = experts.frozen_slots(env.scene.embodiment)
+    self._cmd = jax.vmap(lambda s, t, o, u: experts.robot_command(s, robot, t, o, u, view, step_m, frozen),
                          in_axes=(0, None, 0, 0))
 
   def init(self, env, state, obs, setup):

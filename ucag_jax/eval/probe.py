@@ -76,7 +76,7 @@ def grounding_report(params, cfg, embodiments: Sequence[str], n_per_task: int = 
 def heldout_episodes(embodiment: str, task: str, n: int, seed_base: int = HELDOUT_EPISODE_SEED,
                      image_size: int = 64, **run_kw) -> list[schema.Episode]:
   """``n`` successful expert episodes of ``task`` on ``embodiment`` (C backend) from held-out seeds."""
-  from ucag_jax.data import experts  # noqa: PLC0415
+  from ucag_jax import experts  # noqa: PLC0415
   from ucag_jax.sim import envs  # noqa: PLC0415
   from ucag_jax.sim import tasks as tasks_lib  # noqa: PLC0415
   env = envs.Env(embodiment, tasks_lib.get_task(task), backend="c", image_size=image_size)

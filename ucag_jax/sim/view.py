@@ -5,7 +5,7 @@
   python -m ucag_jax.sim.view --embodiment panda --steps 80 --out runs/view/panda.mp4 \\
       [--html runs/view/panda.html] [--size 128] [--all-views] [--still PATH] [--seed 0]
 
-Runs the :mod:`ucag_jax.sim.scripted` motion of the embodiment on the C
+Runs the demo motion (:mod:`ucag_jax.experts.demo`) of the embodiment on the C
 backend, renders every control step with the library renderer
 (:mod:`ucag_jax.sim.render`, through ``Env.observe``), projects p0 and p1 of
 each manipulator into each view with that view's intrinsics ``K`` and
@@ -48,9 +48,9 @@ import numpy as np
 
 from ucag_jax import _pytree
 from ucag_jax import geometry
+from ucag_jax.experts import demo
 from ucag_jax.sim import envs
 from ucag_jax.sim import scenes as scenes_lib
-from ucag_jax.sim import scripted
 
 P0_BGR = (0, 140, 255)  # orange
 P1_BGR = (255, 0, 255)  # magenta
@@ -237,7 +237,7 @@ def run(embodiment: str, steps: int | None = None, size: int = 128, all_views: b
         scale: int | None = None, seed: int = 0, task: str | None = None) -> Rollout:
   """The scripted motion of one environment on the C backend, rendered every control step."""
   env = envs.Env(embodiment, _task_for(embodiment, task), backend="c", image_size=size)
-  ctl = scripted.Controller(env)
+  ctl = demo.DemoMotion(env)
   steps = ctl.n_steps if steps is None else int(steps)
   scale = scale or max(1, -(-_MIN_VIEW_PX // size))
   views = list(range(len(env.scene.cameras))) if all_views else [0]
