@@ -26,18 +26,17 @@ tuning) -> Script`` (see :mod:`~ucag_jax.experts.registry`) and decorate it
 with ``@register(task_name, family, tuning=..., replan_phases=...,
 end_phase=...)``.
 
-
 Episode end. An episode ends once the task's success check (``EnvState.success``)
 has held for ``settle_steps`` consecutive control steps while the plan's last
 phase is in force (so a place ends after the release, not when the cube first
 touches the plate), or at ``phase_end[-1]``. It is a success if the check holds
-at its end. A plan registered with an ``end_phase`` (a phase name) may end from that phase on:
-its later phases are a second attempt, run only by episodes the first one did
-not finish. A plan registered with ``replan_phases`` (one phase name or
-several) is planned again when each of those phases begins
-(:meth:`Expert.replan`). :func:`run` rolls a batch to the end; :func:`to_episodes` turns its
-successful environments into schema-valid episodes (failures are counted, not
-stored).
+at its end. A plan registered with an ``end_phase`` (a phase name) may end from
+that phase on: its later phases are a second attempt, run only by episodes the
+first one did not finish. A plan registered with ``replan_phases`` (phase
+names) is planned again when each of those phases begins
+(:meth:`Expert.replan`). :func:`run` rolls a batch to the end;
+:func:`to_episodes` turns its successful environments into schema-valid
+episodes (failures are counted, not stored).
 
 Frames. Episode frame ``t`` holds the observation after ``t`` control steps
 and ``command[t]``, the joint targets in force during the next step (the last
