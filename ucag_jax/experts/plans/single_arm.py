@@ -44,6 +44,10 @@ class PandaTuning:
   slow_m: float = 0.012  # step clip while carrying / lowering a held object (m per step)
   push_gamma: float = 0.25  # finger opening while pushing: a 3 cm notch, narrower than a cube
   finger_m: float = 0.046  # open fingers' pads from p1 along the closing axis
+  # Steps the gripper closes, still, before the lift: the fingers stop on a cube in ~5, and every
+  # still frame after that looks alike but has another label (lift now / later), which the policy
+  # averages into no lift (12 steps: 4/20 closed-loop picks, 6: 13/20; expert 40/40 at both).
+  close_steps: int = 6
 
 
 TUNING = PandaTuning()
@@ -60,7 +64,7 @@ def _panda_pick(t: PandaTuning, pos, grasp_dz_m=0.0):
   return [Phase(up(at, t.above_m), 1.0, 20, align=(True, False), name="above"),
           Phase(up(at, 0.03), 1.0, 10, align=(True, False), max_step_m=0.015, name="descend"),
           Phase(at, 1.0, 12, align=(True, False), max_step_m=0.006, name="approach"),  # slow near the object: no shove
-          Phase(at, 0.0, 12, name="close")]
+          Phase(at, 0.0, t.close_steps, name="close")]
 
 
 def _panda_place(t: PandaTuning, at_world, carry_z_m):
