@@ -246,6 +246,11 @@ def test_export_cli_ships_the_newest_checkpoint(tmp_path):
   assert ckpt.read_meta(out)["leaves"]["params/backbone/w"]["stored"] == "bfloat16"
   assert export.main([str(tmp_path / "nothing"), out]) == 1
   assert export.main([newest, newest]) == 1
+  # The mode eval defaults to, with its reason; an unknown mode is refused by the CLI.
+  assert export.main([run, out, "--eval-mode", "analytic", "--why", "no translator yet"]) == 0
+  assert ckpt.read_meta(out)["config"]["eval_mode"] == {"mode": "analytic", "why": "no translator yet"}
+  with pytest.raises(SystemExit):
+    export.main([run, out, "--eval-mode", "oracle"])
 
 
 def test_checkpoint_missing_and_corrupt_give_clear_errors(tmp_path):

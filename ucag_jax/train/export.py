@@ -18,8 +18,15 @@ import os
 import sys
 
 
-def export(src: str, out: str, dtype: str = "bfloat16") -> str:
-  """Export ``src`` (a run directory or ``*.npz``) to ``out``; returns ``out``."""
+def export(src: str, out: str, dtype: str = "bfloat16", eval_mode: str = "", why: str = "") -> str:
+  """Export ``src`` (a run directory or ``*.npz``) to ``out``; returns ``out``.
+
+  ``eval_mode`` ("learned" / "analytic", with a one-line ``why``) is recorded as
+  ``config["eval_mode"]``: the mode ``python -m ucag_jax.eval`` uses by default.
+  """
+  from ucag_jax.eval import policies  # noqa: PLC0415
+  if eval_mode and eval_mode not in policies.MODES:
+    raise ValueError(f"eval_mode must be one of {policies.MODES}, got {eval_mode!r}")
   import jax.numpy as jnp  # noqa: PLC0415
 
   from ucag_jax.train import checkpoint as ckpt_lib  # noqa: PLC0415
@@ -29,6 +36,8 @@ def export(src: str, out: str, dtype: str = "bfloat16") -> str:
   ck = ckpt_lib.restore(path)
   config = dict(ck.config or {})
   config["exported_from"] = path
+  if eval_mode:
+    config["eval_mode"] = {"mode": eval_mode, "why": why}
   return ckpt_lib.export_params(out, ck.params, step=ck.step, config=config, data_stats=ck.data_stats,
                                 dtype=jnp.dtype(dtype))
 
@@ -38,10 +47,13 @@ def main(argv=None) -> int:
   ap.add_argument("src", help="a run directory (its newest step_*.npz) or a checkpoint file")
   ap.add_argument("out", help="the *.npz to write")
   ap.add_argument("--dtype", default="bfloat16", choices=("bfloat16", "float32"))
+  ap.add_argument("--eval-mode", default="", choices=("", "learned", "analytic"),
+                  help="record the mode eval uses by default for this file")
+  ap.add_argument("--why", default="", help="one line: why that mode (recorded with it)")
   a = ap.parse_args(argv)
   from ucag_jax.train import checkpoint as ckpt_lib  # noqa: PLC0415
   try:
-    out = export(a.src, a.out, a.dtype)
+    out = export(a.src, a.out, a.dtype, a.eval_mode, a.why)
   except (FileNotFoundError, ValueError, ckpt_lib.CheckpointError) as e:
     print(f"[export] error: {e}", file=sys.stderr)
     return 1
