@@ -15,6 +15,7 @@ import pytest
 from mujoco import mjx
 
 from ucag_jax import embodiments as E
+from ucag_jax import families
 
 BUILTIN = ("aloha", "arx", "gr1", "human_hand", "panda")
 HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -465,8 +466,8 @@ def test_relative_paths_resolve_in_assets_then_cwd(user_xml, tmp_path, monkeypat
 
 def test_public_surface():
   assert E.FAMILIES == ("single_arm", "bimanual", "humanoid", "human_hand")
-  assert E.MANIPULATORS_PER_FAMILY == {"single_arm": 1, "bimanual": 2, "humanoid": 2,
-                                       "human_hand": 1}
+  assert {f: families.get(f).n_manipulators for f in E.FAMILIES} == {
+      "single_arm": 1, "bimanual": 2, "humanoid": 2, "human_hand": 1}
   assert issubclass(E.EmbodimentError, ValueError)
   assert issubclass(E.UnknownEmbodimentError, KeyError)
   assert re.fullmatch(r".*assets/robots", str(E.ASSETS_DIR))

@@ -14,7 +14,7 @@ Command (and proprioceptive state), per step, ``u_h`` is ``(80,)``
   R-ee 40–49 · R-hand 50–59 · waist 60–69 · base 70–79
 
 Valid values occupy the leading slots of a block, in the embodiment's joint
-order. Block activation per family follows Table A.3: single arm 0–9, 20–29;
+order. Block activation per family (``families.Family.cmd_blocks``) follows Table A.3: single arm 0–9, 20–29;
 bimanual 0–9, 20–39, 50–59; humanoid 0–9, 20–39, 50–69; the human hand has no
 executable command, so every command slot is masked. Within an active block
 only the slots of joints that exist are valid (``command_mask``).
@@ -26,9 +26,11 @@ K views, J joints, S sites, T time.
 from __future__ import annotations
 
 import types
-from typing import Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
+
+from ucag_jax import families
 
 MOTION_DIM = 30
 COMMAND_DIM = 80
@@ -75,32 +77,21 @@ EE_FIELDS: Mapping[str, slice] = types.MappingProxyType({
 })
 
 # ---- slot activation (Table A.3) ----------------------------------------------
-ACTIVE_CMD_BLOCKS: Mapping[str, tuple[str, ...]] = types.MappingProxyType({
-    "single_arm": ("left_arm", "left_hand"),
-    "bimanual": ("left_arm", "left_hand", "right_arm", "right_hand"),
-    "humanoid": ("left_arm", "left_hand", "right_arm", "right_hand", "waist"),
-    "human_hand": (),
-})
-ACTIVE_MOTION_ARMS: Mapping[str, tuple[str, ...]] = types.MappingProxyType({
-    "single_arm": ("left",),
-    "bimanual": ("left", "right"),
-    "humanoid": ("left", "right"),
-    "human_hand": ("left",),
-})
+# The active blocks of each family are fields of its record (``families.Family.cmd_blocks``,
+# ``motion_arms``); every function below takes a family name or record.
 
 
 def _slot_ranges(blocks: Mapping[str, slice], names) -> list[tuple[int, int]]:
   return [(blocks[n].start, blocks[n].stop - 1) for n in names]
 
 
-def active_command_ranges(family: str) -> list[tuple[int, int]]:
+def active_command_ranges(family: str | families.Family) -> list[tuple[int, int]]:
   """Inclusive slot ranges of the active command blocks (Table A.3 columns).
 
   Adjacent blocks are merged, so ``active_command_ranges("bimanual")`` is
   ``[(0, 9), (20, 39), (50, 59)]`` exactly as the paper prints it.
   """
-  _check_family(family)
-  ranges = sorted(_slot_ranges(CMD_BLOCKS, ACTIVE_CMD_BLOCKS[family]))
+  ranges = sorted(_slot_ranges(CMD_BLOCKS, families.get(family).cmd_blocks))
   merged: list[tuple[int, int]] = []
   for lo, hi in ranges:
     if merged and lo == merged[-1][1] + 1:
@@ -110,10 +101,26 @@ def active_command_ranges(family: str) -> list[tuple[int, int]]:
   return merged
 
 
-def _check_family(family: str) -> None:
-  if family not in ACTIVE_CMD_BLOCKS:
-    raise ValueError(f"unknown embodiment family {family!r}; expected one of "
-                     f"{tuple(ACTIVE_CMD_BLOCKS)}")
+# ---- the embodiment registry, seen from below ----------------------------------
+# layout sits below ``ucag_jax.embodiments`` (which reads the block offsets here) and imports
+# nothing of it: the registry installs its lookup when it is imported, so that the masks
+# below also take a registered name.
+_embodiment_lookup: Callable[[str], Any] | None = None
+
+
+def set_embodiment_lookup(get: Callable[[str], Any]) -> None:
+  """Install the name -> embodiment lookup of :func:`command_mask` / :func:`motion_mask`
+  (``ucag_jax.embodiments`` does, on import)."""
+  global _embodiment_lookup
+  _embodiment_lookup = get
+
+
+def _embodiment(embodiment):
+  if not isinstance(embodiment, str):
+    return embodiment
+  if _embodiment_lookup is None:
+    raise RuntimeError("no embodiment registry: import ucag_jax.embodiments first")
+  return _embodiment_lookup(embodiment)
 
 
 # ---- masks --------------------------------------------------------------------
@@ -125,21 +132,20 @@ def command_block_mask(names) -> np.ndarray:
   return m
 
 
-def family_command_mask(family: str) -> np.ndarray:
+def family_command_mask(family: str | families.Family) -> np.ndarray:
   """``(80,)`` bool: every slot of the family's active blocks (Table A.3)."""
-  _check_family(family)
-  return command_block_mask(ACTIVE_CMD_BLOCKS[family])
+  return command_block_mask(families.get(family).cmd_blocks)
 
 
-def command_mask(embodiment_name: str) -> np.ndarray:
+def command_mask(embodiment) -> np.ndarray:
   """``(80,)`` bool: the command slots that exist for a registered embodiment.
 
-  Active blocks come from the family (Table A.3); inside a block only the
-  leading slots that hold one of the embodiment's joints are valid (a 7-DoF
-  arm has slots 0–6, its one-slot gripper slot 20). The human hand has none.
+  ``embodiment``: its registry name or its ``Embodiment``. Active blocks come
+  from the family (Table A.3); inside a block only the leading slots that hold
+  one of the embodiment's joints are valid (a 7-DoF arm has slots 0–6, its
+  one-slot gripper slot 20). The human hand has none.
   """
-  from ucag_jax import embodiments  # local: embodiments imports layout
-  emb = embodiments.get(embodiment_name)
+  emb = _embodiment(embodiment)
   m = np.zeros(COMMAND_DIM, bool)
   for slot in emb.command_joints():
     m[slot] = True
@@ -147,22 +153,20 @@ def command_mask(embodiment_name: str) -> np.ndarray:
   return m
 
 
-def motion_mask(embodiment_name: str, camera_moves: bool = False) -> np.ndarray:
-  """``(30,)`` bool: the motion channels an embodiment provides.
+def motion_mask(embodiment, camera_moves: bool = False) -> np.ndarray:
+  """``(30,)`` bool: the motion channels an embodiment (name or ``Embodiment``) provides.
 
   Every field of each present manipulator block except the pad; the camera
   block (without its pad) only when the observing camera moves.
   """
-  from ucag_jax import embodiments
-  emb = embodiments.get(embodiment_name)
+  emb = _embodiment(embodiment)
   return family_motion_mask(emb.family, camera_moves=camera_moves)
 
 
-def family_motion_mask(family: str, camera_moves: bool = False) -> np.ndarray:
+def family_motion_mask(family: str | families.Family, camera_moves: bool = False) -> np.ndarray:
   """``(30,)`` bool motion mask for a family; see :func:`motion_mask`."""
-  _check_family(family)
   m = np.zeros(MOTION_DIM, bool)
-  for arm in ACTIVE_MOTION_ARMS[family]:
+  for arm in families.get(family).motion_arms:
     m[MOTION_BLOCKS[arm]] = True
     m[MOTION_BLOCKS[arm].start + ARM_FIELDS["pad"].start] = False
   if camera_moves:

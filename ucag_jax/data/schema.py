@@ -19,18 +19,20 @@ M mocap bodies, L instruction bytes.
 from __future__ import annotations
 
 import dataclasses
+import types
 from typing import Optional
 
 import numpy as np
 
 from ucag_jax import _pytree
+from ucag_jax import families
 from ucag_jax import layout
 
 #: Domains of the data mixture (the paper's Table 1 rows): a family of bodies.
 DOMAINS = ("single_arm", "bimanual", "humanoid", "human")
-#: Registry family → data domain.
-FAMILY_DOMAIN = {"single_arm": "single_arm", "bimanual": "bimanual", "humanoid": "humanoid",
-                 "human_hand": "human"}
+#: Registry family → data domain (a view of ``families.Family.domain``; prefer
+#: ``embodiments.get(name).family_record.domain``).
+FAMILY_DOMAIN = types.MappingProxyType({name: f.domain for name, f in families.FAMILIES.items()})
 #: Sources an episode can come from.
 SOURCES = ("sim", "robomimic", "lerobot", "egodex")
 #: Anchor channels of ``channel_valid``: xyz (needs depth / 3-D), rotation, gripper openness.

@@ -16,8 +16,13 @@ model, and a mistake is reported with what the model does have::
             p0_site="flange", p1_site="tcp", arm_joints=("j1", "j2", "j3", "j4", "j5", "j6"),
             hand_joints=("finger",), hand_open=(0.04,), hand_closed=(0.0,))])
 
+With a :class:`SceneSpec` (``scene=SceneSpec(base_xyz_m=..., home=..., views=...)``)
+the same call gives the robot a tabletop scene, its family's tasks and evaluation
+(``ucag_jax.sim.scenes.get_scene(name)``, ``ucag_jax.sim.envs.Env(name, task)``).
+
 Relative MJCF paths are looked up in ``assets/robots/`` first, then in the
-current directory.
+current directory. Family facts (slots, manipulator count, domain, tasks) are
+one record per family: :mod:`ucag_jax.families`.
 """
 
 from __future__ import annotations
@@ -28,17 +33,20 @@ from typing import Any, Iterable, Mapping, Sequence, Union
 
 import mujoco
 
+from ucag_jax import families as _families
+from ucag_jax import layout as _layout
 from ucag_jax.embodiments import builtin as _builtin
 from ucag_jax.embodiments import registry as _registry
-from ucag_jax.embodiments.registry import FAMILIES, Embodiment, Manipulator
+from ucag_jax.embodiments.registry import SCENE_CAMERAS, Embodiment, Manipulator, SceneSpec
 
 __all__ = [
     "ASSETS_DIR",
     "Embodiment",
     "EmbodimentError",
     "FAMILIES",
-    "MANIPULATORS_PER_FAMILY",
     "Manipulator",
+    "SCENE_CAMERAS",
+    "SceneSpec",
     "UnknownEmbodimentError",
     "get",
     "names",
@@ -49,9 +57,8 @@ __all__ = [
 #: Directory of the built-in MJCF files (``<repo>/assets/robots``).
 ASSETS_DIR: pathlib.Path = _builtin.ASSETS_DIR
 
-#: How many manipulators each family has (single arm and human hand use the LEFT blocks).
-MANIPULATORS_PER_FAMILY: dict[str, int] = {
-    "single_arm": 1, "bimanual": 2, "humanoid": 2, "human_hand": 1}
+#: The family names (their records: :mod:`ucag_jax.families`).
+FAMILIES: tuple[str, ...] = _families.names()
 
 _MAX_SLOTS = 10  # joints per command block (layout.CMD_BLOCKS are 10 wide)
 _JOINT_TYPE_NAMES = {int(mujoco.mjtJoint.mjJNT_FREE): "free", int(mujoco.mjtJoint.mjJNT_BALL): "ball",
@@ -107,6 +114,7 @@ def register(
     waist_joints: Sequence[str] = (),
     cameras: Sequence[str] = (),
     keypoint_sites: Sequence[str] = (),
+    scene: SceneSpec | Mapping[str, Any] | None = None,
     overwrite: bool = False,
 ) -> Embodiment:
   """Register a robot (or hand) body from its MJCF and return its :class:`Embodiment`.
@@ -115,8 +123,8 @@ def register(
     name: registry key.
     mjcf_path: the MJCF file; a relative path is looked up in
       :data:`ASSETS_DIR` first, then in the current directory.
-    family: one of :data:`FAMILIES`; it fixes how many manipulators there are
-      (:data:`MANIPULATORS_PER_FAMILY`) and which command slots are active.
+    family: one of :data:`FAMILIES`; its record (:mod:`ucag_jax.families`)
+      fixes how many manipulators there are and which command slots are active.
     base_site: site at the robot base; ``T_base_cam`` and ``J`` are expressed
       in its frame.
     manipulators: left first; :class:`Manipulator` objects or dicts of their
@@ -124,13 +132,17 @@ def register(
     waist_joints: waist joints in slot order (humanoid only, <= 10).
     cameras: cameras of the model that views may come from.
     keypoint_sites: the 21 MediaPipe keypoint sites (human hand only).
+    scene: a :class:`SceneSpec` (or a dict of its fields): base pose, home
+      pose, views and frozen joints of the robot's tabletop scene. Without
+      one the robot has no scene (the geometry core still serves it).
     overwrite: replace an embodiment already registered under ``name``.
 
   Raises:
     EmbodimentError: (a ``ValueError``) naming what is wrong: a missing file,
       a model that does not compile, a site/joint/camera the model lacks (with
       the names it has), a joint that is not hinge/slide, too many joints for
-      a block, a family/manipulator-count mismatch, or a name already taken.
+      a block, a family/manipulator-count mismatch, a scene spec naming what
+      the model lacks, or a name already taken.
   """
   if not isinstance(name, str) or not name:
     raise EmbodimentError(f"embodiment name must be a non-empty string, got {name!r}")
@@ -139,9 +151,10 @@ def register(
         f"embodiment {name!r} is already registered (from {_REGISTRY[name].mjcf_path}); "
         "pass overwrite=True to replace it, or choose another name")
   emb = _build(name, mjcf_path, family, base_site, manipulators, waist_joints, cameras,
-               keypoint_sites)
+               keypoint_sites, scene)
   model = _compile(emb)
   _check_against_model(emb, model)
+  _check_scene(emb, model)
   if name in _REGISTRY:
     _registry._load_model.cache_clear()  # the file may have changed since it was cached
   _REGISTRY[name] = emb
@@ -181,15 +194,27 @@ def _as_manipulator(name: str, i: int, m) -> Manipulator:
                     f"got {type(m).__name__}")
 
 
+def _as_scene(name: str, scene) -> SceneSpec | None:
+  if scene is None or isinstance(scene, SceneSpec):
+    return scene
+  if isinstance(scene, Mapping):
+    try:
+      return SceneSpec(**scene)
+    except (TypeError, ValueError) as e:
+      raise _fail(name, f"scene: {e}") from None
+  raise _fail(name, f"scene must be a SceneSpec or a dict of its fields, got {type(scene).__name__}")
+
+
 def _build(name, mjcf_path, family, base_site, manipulators, waist_joints, cameras,
-           keypoint_sites) -> Embodiment:
+           keypoint_sites, scene=None) -> Embodiment:
   """Checks that need no model, then the frozen Embodiment."""
   if family not in FAMILIES:
     raise _fail(name, f"unknown family {family!r}; expected one of {', '.join(FAMILIES)}")
+  fam = _families.get(family)
   if isinstance(manipulators, (Manipulator, Mapping)):
     manipulators = (manipulators,)
   mans = tuple(_as_manipulator(name, i, m) for i, m in enumerate(manipulators))
-  want = MANIPULATORS_PER_FAMILY[family]
+  want = fam.n_manipulators
   if len(mans) != want:
     raise _fail(name, f"family {family!r} has {want} manipulator(s) (left first), "
                       f"got {len(mans)}")
@@ -199,10 +224,10 @@ def _build(name, mjcf_path, family, base_site, manipulators, waist_joints, camer
   if len(waist_joints) > _MAX_SLOTS:
     raise _fail(name, f"{len(waist_joints)} waist joints do not fit the {_MAX_SLOTS}-slot "
                       f"waist block")
-  if waist_joints and family != "humanoid":
+  if waist_joints and not fam.has_waist:
     raise _fail(name, f"waist joints are only used by the humanoid family (slots 60-69 are "
                       f"inactive for {family!r}); got {list(waist_joints)}")
-  if family == "human_hand":
+  if fam.human:
     if len(keypoint_sites) != 21:
       raise _fail(name, f"a human_hand needs the 21 MediaPipe keypoint sites in order, got "
                         f"{len(keypoint_sites)}")
@@ -218,7 +243,7 @@ def _build(name, mjcf_path, family, base_site, manipulators, waist_joints, camer
   try:
     return Embodiment(name=name, family=family, mjcf_path=_resolve_path(name, mjcf_path),
                       base_site=base_site, manipulators=mans, waist_joints=waist_joints,
-                      cameras=cameras, keypoint_sites=keypoint_sites)
+                      cameras=cameras, keypoint_sites=keypoint_sites, scene=_as_scene(name, scene))
   except ValueError as e:
     raise _fail(name, str(e)) from None
 
@@ -289,6 +314,25 @@ def _check_against_model(emb: Embodiment, model: mujoco.MjModel) -> None:
       b = int(model.body_parentid[b])
 
 
+def _check_scene(emb: Embodiment, model: mujoco.MjModel) -> None:
+  """A scene spec names joints the model has and views the scene has."""
+  spec = emb.scene
+  if spec is None:
+    return
+  _require(emb, model, "joint", [j for j, _ in spec.home])
+  slots = set(emb.command_joints().values())
+  for j in spec.frozen_joints:
+    if j not in slots:
+      raise _fail(emb.name, f"frozen joint {j!r} is not a command joint; command joints: {sorted(slots)}")
+  scene_cams = SCENE_CAMERAS if emb.family_record.human else SCENE_CAMERAS[:1]
+  for v in spec.views:
+    if v not in scene_cams and v not in emb.cameras:
+      raise _fail(emb.name, f"view {v!r} is neither a scene camera {scene_cams} nor one of the "
+                            f"embodiment's cameras {list(emb.cameras)}")
+  if len(set(spec.views)) != len(spec.views):
+    raise _fail(emb.name, f"views repeat a camera: {list(spec.views)}")
+
+
 def _check_joint_type(emb: Embodiment, model: mujoco.MjModel, jid: int, what: str) -> None:
   t = int(model.jnt_type[jid])
   if t not in _ALLOWED_JOINTS:
@@ -298,6 +342,7 @@ def _check_joint_type(emb: Embodiment, model: mujoco.MjModel, jid: int, what: st
                           f"fixed body; scenes place it)")
 
 
+_layout.set_embodiment_lookup(get)  # layout.command_mask(name) / motion_mask(name) resolve here
 for _spec in _builtin.BUILTINS:
   register(**_spec)
 del _spec

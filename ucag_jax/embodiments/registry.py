@@ -20,7 +20,8 @@ from typing import Mapping, Sequence
 import mujoco
 import numpy as np
 
-FAMILIES = ("single_arm", "bimanual", "humanoid", "human_hand")
+from ucag_jax import families
+from ucag_jax import layout
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,12 +65,56 @@ class Manipulator:
 
 
 @dataclasses.dataclass(frozen=True)
+class SceneSpec:
+  """Where a robot stands in its tabletop scene, how it starts, and how the scene is seen.
+
+  The table, its objects and the tasks come from the family (``Family.task_family``);
+  these are the facts of the robot itself. ``ucag_jax.sim.scenes`` composes the scene.
+
+  Attributes:
+    base_xyz_m: ``(3,)`` where the base site goes: world x, y and the height
+      above the table top (m).
+    base_yaw_rad: the robot's turn about world z (rad).
+    home: ``((joint, value), ...)`` home positions of robot joints (robot MJCF
+      names; rad or m); the others stay at the model's ``qpos0``. A dict is
+      accepted.
+    views: the K views in slot order (slot 0 the main view): ``"front"`` (the
+      scene's fixed camera), ``"ego"`` (the human hand's head camera), or a
+      camera of the embodiment (its MJCF name).
+    frozen_joints: robot joints the scripted experts leave alone (e.g. GR1's
+      waist roll: too much leverage for damped least squares).
+  """
+
+  base_xyz_m: tuple[float, float, float]
+  base_yaw_rad: float = 0.0
+  home: tuple[tuple[str, float], ...] = ()
+  views: tuple[str, ...] = ("front",)
+  frozen_joints: tuple[str, ...] = ()
+
+  def __post_init__(self):
+    home = self.home.items() if isinstance(self.home, Mapping) else self.home
+    object.__setattr__(self, "home", tuple((str(j), float(v)) for j, v in home))
+    object.__setattr__(self, "base_xyz_m", tuple(float(x) for x in self.base_xyz_m))
+    object.__setattr__(self, "views", tuple(self.views))
+    object.__setattr__(self, "frozen_joints", tuple(self.frozen_joints))
+    if len(self.base_xyz_m) != 3:
+      raise ValueError(f"base_xyz_m must have 3 values, got {self.base_xyz_m}")
+    if not self.views:
+      raise ValueError("a scene needs at least one view")
+
+
+#: Scene cameras a :class:`SceneSpec` view may name besides the robot's own: the fixed
+#: third-person camera, and the human hand's egocentric one (``human_hand`` family only).
+SCENE_CAMERAS = ("front", "ego")
+
+
+@dataclasses.dataclass(frozen=True)
 class Embodiment:
   """A registered robot (or human) body.
 
   Attributes:
     name: registry key, e.g. ``"panda"``.
-    family: one of :data:`FAMILIES`; decides slot activation in ``layout``.
+    family: a family name (``ucag_jax.families``); its record is :attr:`family_record`.
     mjcf_path: path of the MJCF file.
     base_site: site at the robot base; ``T_base_cam`` and the Jacobian ``J``
       are expressed in this site's frame.
@@ -78,6 +123,8 @@ class Embodiment:
     cameras: names of cameras defined in the MJCF (wrist, head, ...).
     keypoint_sites: for the human hand, the 21 MediaPipe keypoint sites in
       MediaPipe order; empty for robots.
+    scene: where it stands in its tabletop scene (:class:`SceneSpec`); None:
+      no scene (no tasks, no evaluation).
   """
 
   name: str
@@ -88,23 +135,27 @@ class Embodiment:
   waist_joints: tuple[str, ...] = ()
   cameras: tuple[str, ...] = ()
   keypoint_sites: tuple[str, ...] = ()
+  scene: SceneSpec | None = None
 
   def __post_init__(self):
-    if self.family not in FAMILIES:
-      raise ValueError(f"unknown family {self.family!r}; expected one of {FAMILIES}")
+    families.get(self.family)  # raises for an unknown family
     if not 1 <= len(self.manipulators) <= 2:
       raise ValueError(f"{self.name}: 1 or 2 manipulators, got {len(self.manipulators)}")
     if len(self.waist_joints) > 10:
       raise ValueError(f"{self.name}: at most 10 waist joints")
 
   # ---- derived ----------------------------------------------------------------
+  @property
+  def family_record(self) -> families.Family:
+    """The :class:`~ucag_jax.families.Family` of this body."""
+    return families.get(self.family)
+
   def model(self) -> mujoco.MjModel:
     """The compiled MuJoCo model (cached per path)."""
     return _load_model(str(self.mjcf_path))
 
   def command_joints(self) -> dict[int, str]:
     """Map command slot (0..79) -> joint name, in the 80-d layout."""
-    from ucag_jax import layout  # local import: layout does not depend on us
     slots: dict[int, str] = {}
     for side, m in zip(("left", "right"), self.manipulators):
       for i, j in enumerate(m.arm_joints):

@@ -39,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import types
 from typing import Any
 
 import jax
@@ -47,6 +48,7 @@ import mujoco
 import numpy as np
 
 from ucag_jax import _pytree
+from ucag_jax import families
 from ucag_jax import geometry
 from ucag_jax import layout
 from ucag_jax.data import schema
@@ -55,8 +57,8 @@ from ucag_jax.sim import perturb as perturb_lib
 from ucag_jax.sim import render
 from ucag_jax.sim import tasks as tasks_lib
 
-#: Control-step limit per task family (20 Hz).
-MAX_STEPS = {"single_arm": 200, "bimanual": 300, "humanoid": 300}
+#: Control-step limit per task family (20 Hz): a view of ``families.Family.max_steps``.
+MAX_STEPS = types.MappingProxyType({name: f.max_steps for name, f in families.FAMILIES.items()})
 DEFAULT_K = 5
 
 
@@ -326,8 +328,8 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
     policy: a :class:`~ucag_jax.eval.policies.Policy`.
     seeds: ``(B,)`` integer seeds.
     perturbation: the item's perturbation (its seed a base) or None.
-    max_steps: control-step limit (default :data:`MAX_STEPS` of the task
-      family), rounded up to a multiple of ``policy.k``.
+    max_steps: control-step limit (default the task family's
+      ``Family.max_steps``), rounded up to a multiple of ``policy.k``.
     n_video: record the first ``n_video`` episodes at each re-planning point.
     progress: optional callable ``(steps_done)`` called on the C backend.
     devices: the devices the environments are split over (default: every device).
@@ -336,7 +338,7 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
   B = len(seeds)
   n_video = min(int(n_video), B)
   k = int(policy.k)
-  max_steps = int(max_steps or MAX_STEPS[env.task.family])
+  max_steps = int(max_steps or families.get(env.task.family).max_steps)
   n_plan = math.ceil(max_steps / k)
   state, setup, texts = start(env, seeds, perturbation)
   shard = functools.partial(shard_envs, n_envs=B, devices=devices)
