@@ -1,0 +1,101 @@
+"""Tabletop scenes, one per embodiment, composed from the robot MJCFs with ``mujoco.MjSpec``.
+
+Each scene is a floor plane, a table (box), the robot attached under the name
+prefix ``"robot/"``, a few coloured free objects built from boxes and capsules
+only (cubes, a bread loaf, plates, a tray, an open box), flat target regions
+(visual only), one fixed third-person camera and, for the human hand, an
+egocentric camera on a mocap body. :func:`build_all` writes the built-ins' to
+``assets/scenes/<embodiment>_table.xml`` (open them in the MuJoCo viewer);
+:func:`get_scene` loads from there, or composes in memory the scene of a robot
+registered at run time with an ``embodiments.SceneSpec``.
+
+Modules: :mod:`.objects` (the free objects), :mod:`.layouts` (the table of
+each task family), :mod:`.compose` (MjSpec composition, physics options,
+MJCF output), :mod:`.scene` (:class:`Scene`, :class:`SceneStatic`,
+:func:`get_scene`). A robot's own place (base pose, home pose, views) is its
+``SceneSpec``, registered with it (``ucag_jax/embodiments/builtin.py``).
+
+>>> from ucag_jax.sim import scenes
+>>> s = scenes.get_scene("panda")
+>>> s.objects
+('cube_red', 'cube_green', 'plate_blue', 'plate_yellow', 'bread')
+>>> s.cameras
+('front', 'robot/wrist_cam')
+
+World frame: z up, the floor at z = 0, the table top at ``TABLE_TOP_Z``. Scenes
+of one task family (``Family.task_family``) share the table, the objects and
+their world-frame workspace (panda and human_hand; aloha and arx), so task
+layouts transfer.
+
+* single arm / human hand: the robot base (or the operator) at x = -0.45,
+  facing +x; "left" is +y (the robot's left).
+* bimanual: the rig origin (``robot/base``) at the table-top centre; +x from
+  the left arm to the right arm; the operator side is -y.
+* humanoid: the pelvis at x = -0.35, facing +x, at table-top height; left is +y.
+
+Collisions (only the pairs tasks need; robot links never collide):
+
+======================  =======  ===========  ===============================
+geom                    contype  conaffinity  touches
+======================  =======  ===========  ===============================
+robot pads (robot MJCF)   2        1          table, objects
+table top                 1        0          pads, objects' solid geoms
+floor                     8        0          objects' solid geoms
+object, solid             5        13         pads, table, floor, objects
+object, upper (walls)     5        4          pads, objects
+visual (rims, regions)    0        0          nothing
+======================  =======  ===========  ===============================
+
+Pairs of "container" objects (plates, tray, box) are excluded from each other
+(``<exclude>``): layouts keep them apart and no task stacks them.
+
+Physics (chosen for stable friction grasps; C MuJoCo and MJX read the same
+model). ``timestep`` 5 ms, ``implicitfast`` (joint damping implicit), Newton
+solver with ``iterations`` 10 / ``ls_iterations`` 8 (MuJoCo Playground's Panda
+uses 5/8, its ALOHA 8-10), pyramidal friction cones with ``impratio`` 5 (stiffer
+tangential than normal contact: a pinch grasp does not creep), condim 4 on
+finger pads (torsional friction) and 3 on objects, friction 1.5 on pads and 1.0
+on objects. Measured on the panda pinch-and-lift (``tests/test_scenes.py``):
+pyramidal cones hold the cube for impratio 1-10 and 5 or 10 iterations (slip
+< 2 mm over a 15 cm lift); elliptic cones with impratio >= 5 ejected it.
+Grasps are pure friction contacts: there are no welds and nothing is teleported.
+Control runs at ``CONTROL_HZ`` = 20 Hz: ``N_SUBSTEPS`` = 10 physics steps per
+control step. MJX reads the custom numerics ``max_geom_pairs`` and
+``max_contact_points`` (per collision function / per condim group), which
+bound its contact count; C MuJoCo ignores them.
+
+Cameras: intrinsics follow :func:`ucag_jax.geometry.intrinsics_from_fovy`
+(``f = 0.5 S / tan(fovy / 2)`` for an S x S image, principal point at the
+centre); :data:`FRONT_FOVY_DEG`, :data:`EGO_FOVY_DEG`; the robots' own cameras
+keep the fovy of their MJCF (panda wrist 70 deg, gr1 head 60 deg, aloha/arx
+wrists 58 deg). The egocentric camera's frame IS its mocap body's frame
+(MuJoCo camera convention: -z forward, +y up): set ``data.mocap_pos`` /
+``data.mocap_quat`` to move it (:func:`look_at_quat` makes the quaternion).
+"""
+
+from ucag_jax.sim.scenes.compose import (
+    CONTROL_DT,
+    CONTROL_HZ,
+    EGO_FOVY_DEG,
+    FRONT_FOVY_DEG,
+    MAX_CONTACT_POINTS,
+    MAX_GEOM_PAIRS,
+    N_SUBSTEPS,
+    ROBOT_PREFIX,
+    SCENE_EMBODIMENTS,
+    SCENES_DIR,
+    TIMESTEP,
+    build_xml,
+    look_at_quat,
+    names,
+    yaw_quat,
+)
+from ucag_jax.sim.scenes.layouts import TABLE_TOP_Z
+from ucag_jax.sim.scenes.objects import ObjectInfo
+from ucag_jax.sim.scenes.scene import Scene, SceneStatic, build_all, get_scene
+
+__all__ = [
+    "CONTROL_DT", "CONTROL_HZ", "EGO_FOVY_DEG", "FRONT_FOVY_DEG", "MAX_CONTACT_POINTS", "MAX_GEOM_PAIRS",
+    "N_SUBSTEPS", "ObjectInfo", "ROBOT_PREFIX", "SCENE_EMBODIMENTS", "SCENES_DIR", "Scene", "SceneStatic",
+    "TABLE_TOP_Z", "TIMESTEP", "build_all", "build_xml", "get_scene", "look_at_quat", "names", "yaw_quat",
+]
