@@ -110,39 +110,6 @@ def _distractors(info: perturb_lib.SceneInfo, obj_qpos: np.ndarray) -> tuple[boo
   return tuple(bool(v) for v in ~inside)
 
 
-def _c_reset_from(env, params, qpos, cam_path, ctrl) -> envs_lib.EnvState:
-  """C backend: a batch started from given qpos/ctrl (the env's own reset, with overrides)."""
-  m, d = env.model, env._scratch
-  B = qpos.shape[0]
-  phys = np.zeros((B, env.nstate))
-  if m.nmocap:
-    mpos, mquat = (np.asarray(x, np.float64) for x in env._mocap_batch(jnp.asarray(cam_path), jnp.zeros(B)))
-  qout = np.zeros_like(qpos)
-  for b in range(B):
-    mujoco.mj_resetData(m, d)
-    d.qpos[:], d.ctrl[:] = qpos[b], ctrl[b]
-    if m.nmocap:
-      d.mocap_pos[:], d.mocap_quat[:] = mpos[b], mquat[b]
-    mujoco.mj_forward(m, d)
-    mujoco.mj_getState(m, d, phys[b], envs_lib._STATE_SPEC)
-    qout[b] = d.qpos
-  ok = np.asarray(env._success(params, jnp.asarray(qout)))
-  return envs_lib.EnvState(physics=phys, qpos=qout, ctrl=ctrl, task=params, cam_path=cam_path,
-                           step=np.zeros(B, np.int32), success=ok, ever_success=ok.copy())
-
-
-def _mjx_reset_from_one(env, params, qpos, cam_path, ctrl) -> envs_lib.EnvState:
-  """MJX: one environment started from given qpos/ctrl (pure)."""
-  mjx = env._mjx
-  d = mjx.make_data(env.mjx_model)
-  mpos, mquat = env._mocap_at(cam_path, jnp.zeros(()), d.mocap_pos, d.mocap_quat)
-  d = d.replace(qpos=qpos.astype(d.qpos.dtype), ctrl=ctrl.astype(d.ctrl.dtype), mocap_pos=mpos, mocap_quat=mquat)
-  d = mjx.camlight(env.mjx_model, mjx.com_pos(env.mjx_model, mjx.kinematics(env.mjx_model, d)))
-  ok = env.task.success(env.static, params, d.qpos)
-  return envs_lib.EnvState(physics=d, qpos=d.qpos, ctrl=d.ctrl, task=params, cam_path=cam_path,
-                           step=jnp.zeros((), jnp.int32), success=ok, ever_success=ok)
-
-
 def _view0(env, qpos_b):
   """View 0's ``T_world_cam (4, 4)`` and ``K (3, 3)`` at the reset pose (host, C MuJoCo)."""
   m, d = env.model, mujoco.MjData(env.model)
@@ -171,7 +138,7 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
   from ucag_jax.data import experts  # noqa: PLC0415
   seeds = [int(s) for s in seeds]
   keys = jnp.asarray(experts.seed_keys(seeds))
-  params, qpos, cam_path = jax.vmap(env._initial)(keys)
+  params, qpos, cam_path = jax.vmap(env.initial)(keys)
   params = jax.tree_util.tree_map(np.asarray, params)
   qpos, cam_path = np.array(qpos, np.float64), np.asarray(cam_path, np.float64)
   B = len(seeds)
@@ -207,7 +174,7 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
       if p.family == "robot":
         s80 = np.asarray(es.init_state, np.float64)
         qpos[b][adr[cmask]] = s80[cmask]
-        ctrl[b] = np.asarray(env._targets(jnp.asarray(ctrl[b]), jnp.asarray(s80), jnp.asarray(cmask)))
+        ctrl[b] = np.asarray(env.targets(jnp.asarray(ctrl[b]), jnp.asarray(s80), jnp.asarray(cmask)))
       if p.family == "layout":
         oq = np.asarray(es.obj_qpos, np.float64)
         params = params.replace(object_qpos=params.object_qpos.copy())
@@ -222,13 +189,7 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
                             geom_rgba=np.asarray(es.render_model.geom_rgba, np.float32),
                             text=np.asarray(text), text_mask=np.asarray(tmask), post_key=post_keys[b]))
   setup = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *setups)
-  if env.backend == "mjx":
-    reset = _cached(("mjx_reset", id(env)),
-                    lambda: jax.jit(jax.vmap(lambda pa, q, c, u: _mjx_reset_from_one(env, pa, q, c, u))))
-    state = reset(params, jnp.asarray(qpos), jnp.asarray(cam_path), jnp.asarray(ctrl))
-  else:
-    state = _c_reset_from(env, params, qpos, cam_path, ctrl)
-  return state, setup, texts
+  return env.reset_from(params, qpos, cam_path, ctrl), setup, texts
 
 
 # ---- observation ----------------------------------------------------------------------------------
@@ -365,7 +326,7 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
       chunk, mask = act(ctx, obs, jnp.asarray(i * k, jnp.int32), scripted.targets_80(env, jnp.asarray(state.ctrl)))
       chunk, mask = np.asarray(chunk, np.float64), np.asarray(mask)
       for j in range(k):
-        state = env.step_batch(state, chunk[:, j], mask)
+        state = env.step(state, chunk[:, j], mask)
         ok = np.asarray(state.success, bool)
         first = np.where((first < 0) & ok, i * k + j + 1, first)
       if progress is not None:

@@ -4,8 +4,10 @@
 (:mod:`ucag_jax.sim.tasks`):
 
 * ``reset(keys (B, 2)) -> EnvState`` — a batch of episodes, layouts sampled
-  by the task, robot at its home pose (``reset_batch(keys, start_noise_rad=σ)``:
+  by the task, robot at its home pose (``reset(keys, start_noise_rad=σ)``:
   each arm joint uniform within ±σ of home instead, see :meth:`Env.start_pose`);
+  ``reset_from(params, qpos, cam_path, ctrl)`` starts a batch from given
+  positions and targets instead (what evaluation's perturbations use);
 * ``step(state, command_80 (B, 80), mask_80 (B, 80)) -> EnvState`` — one
   control step at ``CONTROL_HZ`` (20 Hz): active slots become position
   targets of their actuators (inactive slots keep the previous target), then
@@ -14,15 +16,20 @@
   80-d layout, ``T_base_cam`` and intrinsics per camera, the anchor Jacobian
   and the anchors.
 
-Backends. ``"mjx"``: MuJoCo XLA — ``reset_one`` / ``step_one`` are pure single-
-environment functions (jit, vmap, ``lax.scan``); ``reset``/``step`` are their
-jitted vmaps. This is the engine on a GPU. ``"c"``: C MuJoCo through
-``mujoco.rollout`` (threaded over environments) — the engine on a CPU, where
-MJX's JAX implementation is orders of magnitude slower. Both read the same
-MJCF, task code and renderer (which takes geom poses). The default is chosen
-from the JAX default device (GPU/TPU → mjx, CPU → c), can be forced with
-``backend=`` or ``UCAG_SIM_BACKEND``, and is always reported
-(``Env.backend``, and in ``repr``).
+``reset`` and ``step`` mean the same on both backends (``reset_batch`` /
+``step_batch`` are the same methods under their older names).
+
+Backends (brax style: one module per engine with the same ``load / init /
+step / qpos / poses``, picked from :data:`BACKENDS`). ``"mjx"``: MuJoCo XLA
+(:mod:`ucag_jax.sim.physics_mjx`) — the engine on a GPU; ``reset_one`` /
+``step_one`` are pure single-environment functions (jit, vmap, ``lax.scan``)
+and ``reset`` / ``step`` run their jitted vmaps. ``"c"``: C MuJoCo through
+``mujoco.rollout``, threaded over environments (:mod:`ucag_jax.sim.physics_c`)
+— the engine on a CPU, where MJX's JAX implementation is orders of magnitude
+slower. Both read the same MJCF, task code and renderer (which takes geom
+poses). The default is chosen from the JAX default device (GPU/TPU → mjx,
+CPU → c), can be forced with ``backend=`` or ``UCAG_SIM_BACKEND``, and is
+always reported (``Env.backend``, and in ``repr``).
 
 On a CPU, start Python with ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false``
 (the Makefile and the test suite do): with jaxlib 0.10.x, XLA's CPU fusion
@@ -33,7 +40,7 @@ Shapes: B environments, K views, S image side, nq/nv/nu model sizes.
 
 from __future__ import annotations
 
-import functools
+import importlib
 import os
 from typing import Any, Callable
 
@@ -44,6 +51,7 @@ import numpy as np
 
 from ucag_jax import _pytree
 from ucag_jax import anchors as anchors_lib
+from ucag_jax import embodiments
 from ucag_jax import geometry
 from ucag_jax import kinematics
 from ucag_jax import layout
@@ -51,12 +59,10 @@ from ucag_jax import translation
 from ucag_jax.sim import render
 from ucag_jax.sim import scenes as scenes_lib
 
-BACKENDS = ("mjx", "c")
+#: Backend name -> the module of its physics engine (imported when an Env uses it: MJX is heavy).
+BACKENDS: dict[str, str] = {"mjx": "ucag_jax.sim.physics_mjx", "c": "ucag_jax.sim.physics_c"}
 CONTROL_HZ = scenes_lib.CONTROL_HZ
 N_SUBSTEPS = scenes_lib.N_SUBSTEPS
-_CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
-                 | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
-_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 #: ``fold_in`` tag of the random start pose's key (a stream of its own: the layout keys are unchanged).
 _START_POSE_STREAM = 0x57A27
 
@@ -66,17 +72,16 @@ def default_backend() -> str:
   forced = os.environ.get("UCAG_SIM_BACKEND")
   if forced:
     if forced not in BACKENDS:
-      raise ValueError(f"UCAG_SIM_BACKEND={forced!r}; expected one of {BACKENDS}")
+      raise ValueError(f"UCAG_SIM_BACKEND={forced!r}; expected one of {tuple(BACKENDS)}")
     return forced
   return "mjx" if jax.default_backend() in ("gpu", "cuda", "rocm", "tpu") else "c"
 
 
-def _available_cpus() -> int:
-  """CPUs this process may run on (respects ``taskset`` / cgroup affinity; ``os.cpu_count`` does not)."""
-  try:
-    return max(1, len(os.sched_getaffinity(0)))
-  except (AttributeError, OSError):
-    return os.cpu_count() or 1
+def physics_module(backend: str):
+  """The physics module of a backend name (:data:`BACKENDS`)."""
+  if backend not in BACKENDS:
+    raise ValueError(f"unknown backend {backend!r}; expected one of {tuple(BACKENDS)}")
+  return importlib.import_module(BACKENDS[backend])
 
 
 @_pytree.dataclass
@@ -157,21 +162,26 @@ def ego_camera_pose(path: jax.Array, t_s: jax.Array, centre: jax.Array) -> tuple
 class Env:
   """A batch of tabletop episodes of one task on one embodiment.
 
+  The embodiment is resolved once, here: the scene, its robot geometry and
+  the command-slot wiring are built from the registered
+  :class:`~ucag_jax.embodiments.Embodiment` and passed down as objects.
+
   Args:
     embodiment: registry name (its scene comes from :func:`scenes.get_scene`).
     task: a task object with ``sample(key, scene)`` and
       ``success(static, params, qpos)`` (see :mod:`ucag_jax.sim.tasks`).
-    backend: ``"mjx"`` or ``"c"``; default :func:`default_backend`.
+    backend: ``"mjx"`` or ``"c"`` (:data:`BACKENDS`); default :func:`default_backend`.
     image_size: square image side S of the views.
     render_config: a :class:`render.RenderConfig` (lights, shadows, ...).
+    nthread: C backend: rollout threads (default: every CPU this process may use).
   """
 
   def __init__(self, embodiment: str, task, backend: str | None = None, image_size: int = 64,
                render_config: render.RenderConfig | None = None, nthread: int | None = None):
     self.backend = backend or default_backend()
-    if self.backend not in BACKENDS:
-      raise ValueError(f"unknown backend {self.backend!r}; expected one of {BACKENDS}")
+    self.engine = physics_module(self.backend)  # the backend's physics module (load / init / step / qpos / poses)
     self.scene = scenes_lib.get_scene(embodiment)
+    self.emb: embodiments.Embodiment = self.scene.emb
     self.task = task
     self.model = self.scene.model
     self.static = self.scene.static
@@ -202,26 +212,16 @@ class Env:
                        & layout.command_block_mask(("left_arm", "right_arm")))
     self.ctrl_lo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
     self.ctrl_hi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
+    self.sys = self.engine.load(m, nthread)
     if self.backend == "mjx":
-      from mujoco import mjx
-      self._mjx = mjx
-      self.mjx_model = mjx.put_model(m)
-      self.reset = jax.jit(jax.vmap(self.reset_one))
-      self.step = jax.jit(jax.vmap(self.step_one))
+      self._ctrl_dtype = self.engine.make_data(self.sys).ctrl.dtype
     else:
-      n = nthread or _available_cpus()
-      self._datas = [mujoco.MjData(m) for _ in range(n)]
-      self._scratch = mujoco.MjData(m)
-      self.nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
-      mocap_bodies = np.flatnonzero(m.body_mocapid >= 0)
-      pos0 = np.zeros((m.nmocap, 3))
-      quat0 = np.zeros((m.nmocap, 4))
-      for bid in mocap_bodies:
+      pos0, quat0 = np.zeros((m.nmocap, 3)), np.zeros((m.nmocap, 4))
+      for bid in np.flatnonzero(m.body_mocapid >= 0):
         pos0[m.body_mocapid[bid]], quat0[m.body_mocapid[bid]] = m.body_pos[bid], m.body_quat[bid]
       self._mocap_batch = jax.jit(jax.vmap(
           lambda path, t: self._mocap_at(path, t, jnp.asarray(pos0), jnp.asarray(quat0))))
-    from ucag_jax import embodiments
-    emb = embodiments.get(self.scene.embodiment)
+    emb = self.emb
     self._kp_chain = (kinematics.chain_from_model(m, [self.scene.robot_prefix + k for k in emb.keypoint_sites])
                       if emb.keypoint_sites else None)
     self._observe = jax.jit(jax.vmap(self._observe_from_poses))
@@ -233,20 +233,21 @@ class Env:
 
   def scene_command_joints(self) -> dict[int, str]:
     """Command slot -> joint name inside the scene model."""
-    from ucag_jax import embodiments
-    emb = embodiments.get(self.scene.embodiment)
-    return {s: self.scene.robot_prefix + j for s, j in emb.command_joints().items()}
+    return {s: self.scene.robot_prefix + j for s, j in self.emb.command_joints().items()}
 
   # ---- shared pieces (pure JAX, one environment) -------------------------------------------
-  def _targets(self, ctrl, command_80, mask_80):
-    """Write active slots into their actuators' targets; clip to ctrlrange."""
+  def targets(self, ctrl, command_80, mask_80):
+    """``ctrl (nu,)`` with the active slots of ``command_80 (80,)`` (``mask_80 (80,)``) written into their
+    actuators' targets, clipped to ctrlrange (pure jnp; inactive slots keep their targets)."""
     use = jnp.asarray(mask_80, bool) & self.slot_has_act
     A = jnp.asarray(self._slot_onehot, jnp.asarray(ctrl).dtype)  # (80, nu)
     used = (use.astype(A.dtype) @ A) > 0
     new = jnp.where(used, jnp.where(use, command_80, 0.0).astype(A.dtype) @ A, ctrl)
     return jnp.clip(new, self.ctrl_lo, self.ctrl_hi)
 
-  def _initial(self, key):
+  def initial(self, key):
+    """One episode's ``params`` (the task's layout), home ``qpos (nq,)`` with the objects placed, and the
+    moving camera's ``cam_path (10,)`` (zeros without one), from its key (pure; vmap it)."""
     k_task, k_cam = jax.random.split(key)
     params = self.task.sample(k_task, self.scene)
     qpos = jnp.asarray(self.scene.home_qpos)
@@ -285,7 +286,7 @@ class Env:
     s80 = anchors_lib.state_from_qpos(self.robot, qpos)
     s80 = jnp.clip(s80 + start_noise_rad * u, jnp.asarray(self.robot.q_lo), jnp.asarray(self.robot.q_hi))
     qpos = qpos.at[np.asarray(self.robot.slot_qpos_adr)[arm]].set(s80[arm].astype(qpos.dtype))
-    return qpos, self._targets(ctrl, s80, jnp.asarray(self._arm_slots))
+    return qpos, self.targets(ctrl, s80, jnp.asarray(self._arm_slots))
 
   def _mocap_at(self, cam_path, t_s, mocap_pos, mocap_quat):
     if self._mocap is None:
@@ -295,109 +296,73 @@ class Env:
     pos, quat = ego_camera_pose(cam_path, t_s, centre)
     return mocap_pos.at[self._mocap].set(pos), mocap_quat.at[self._mocap].set(quat)
 
-  # ---- MJX backend ---------------------------------------------------------------------------
+  # ---- MJX: pure single-environment functions ----------------------------------------------------
   def reset_one(self, key, start_noise_rad: float = 0.0) -> EnvState:
     """MJX: one environment at its initial state (pure; vmap for batches).
 
     ``start_noise_rad`` (static): a random arm start pose, :meth:`start_pose`."""
-    mjx = self._mjx
-    params, qpos, cam_path = self._initial(key)
-    d = mjx.make_data(self.mjx_model)
-    mpos, mquat = self._mocap_at(cam_path, jnp.zeros(()), d.mocap_pos, d.mocap_quat)
-    qpos, ctrl = self.start_pose(key, qpos, jnp.asarray(self.scene.home_ctrl, d.ctrl.dtype), start_noise_rad)
-    d = d.replace(qpos=qpos, ctrl=ctrl.astype(d.ctrl.dtype), mocap_pos=mpos, mocap_quat=mquat)
-    # Poses only (geoms, cameras): step() runs the full forward pass itself, and
-    # compiling collision twice would double the start-up time.
-    d = mjx.camlight(self.mjx_model, mjx.com_pos(self.mjx_model, mjx.kinematics(self.mjx_model, d)))
+    params, qpos, cam_path = self.initial(key)
+    qpos, ctrl = self.start_pose(key, qpos, jnp.asarray(self.scene.home_ctrl, self._ctrl_dtype), start_noise_rad)
+    return self.reset_from_one(params, qpos, cam_path, ctrl)
+
+  def reset_from_one(self, params, qpos, cam_path, ctrl) -> EnvState:
+    """MJX: one environment started at ``qpos (nq,)`` holding ``ctrl (nu,)`` (pure)."""
+    d0 = self.engine.make_data(self.sys)
+    mpos, mquat = self._mocap_at(cam_path, jnp.zeros(()), d0.mocap_pos, d0.mocap_quat)
+    d = self.engine.init(self.sys, qpos, ctrl, mpos, mquat)
     ok = self.task.success(self.static, params, d.qpos)
     return EnvState(physics=d, qpos=d.qpos, ctrl=d.ctrl, task=params, cam_path=cam_path,
                     step=jnp.zeros((), jnp.int32), success=ok, ever_success=ok)
 
   def step_one(self, state: EnvState, command_80: jax.Array, mask_80: jax.Array) -> EnvState:
     """MJX: one control step of one environment (pure; vmap/scan it)."""
-    mjx = self._mjx
     d = state.physics
-    ctrl = self._targets(state.ctrl, command_80, mask_80).astype(d.ctrl.dtype)
+    ctrl = self.targets(state.ctrl, command_80, mask_80).astype(d.ctrl.dtype)
     t_next = (state.step + 1).astype(d.time.dtype) / CONTROL_HZ
     mpos, mquat = self._mocap_at(state.cam_path, t_next, d.mocap_pos, d.mocap_quat)
-    d = d.replace(ctrl=ctrl, mocap_pos=mpos, mocap_quat=mquat)
-    d = jax.lax.fori_loop(0, N_SUBSTEPS, lambda _, x: mjx.step(self.mjx_model, x), d)
+    d = self.engine.step(self.sys, d, ctrl, mpos, mquat, N_SUBSTEPS)
     ok = self.task.success(self.static, state.task, d.qpos)
     return state.replace(physics=d, qpos=d.qpos, ctrl=ctrl, step=state.step + 1, success=ok,
                          ever_success=state.ever_success | ok)
 
-  # ---- C backend ----------------------------------------------------------------------------
-  def _c_reset(self, keys, start_noise_rad: float = 0.0) -> EnvState:
-    params, qpos, cam_path = jax.vmap(self._initial)(keys)
+  def _jitted(self, key, make):
+    """One compile per key and env."""
+    if key not in self._jit_cache:
+      self._jit_cache[key] = make()
+    return self._jit_cache[key]
+
+  # ---- C: batched host functions --------------------------------------------------------------
+  def _c_mocap(self, cam_path, t_s):
+    """C: every environment's mocap poses at times ``t_s (B,)`` (float64), or (None, None)."""
+    if not self.model.nmocap:
+      return None, None
+    mpos, mquat = self._mocap_batch(jnp.asarray(cam_path), jnp.asarray(t_s))
+    return np.asarray(mpos, np.float64), np.asarray(mquat, np.float64)
+
+  def _c_reset_from(self, params, qpos, cam_path, ctrl) -> EnvState:
     B = qpos.shape[0]
-    ctrl = np.broadcast_to(self.scene.home_ctrl, (B, self.model.nu)).copy()
-    if start_noise_rad:
-      qpos, new = self._start_pose_batch(start_noise_rad)(jnp.asarray(keys), qpos, jnp.asarray(ctrl))
-      arm_act = self.slot_act[self._arm_slots]
-      ctrl[:, arm_act] = np.asarray(new, np.float64)[:, arm_act]  # the others keep their float64 values
-    qpos, cam_path = np.asarray(qpos, np.float64), np.asarray(cam_path, np.float64)
-    d = self._scratch
-    phys = np.zeros((B, self.nstate))
-    if self.model.nmocap:
-      mpos, mquat = (np.asarray(x, np.float64) for x in self._mocap_batch(jnp.asarray(cam_path), jnp.zeros(B)))
-    for b in range(B):
-      mujoco.mj_resetData(self.model, d)
-      d.qpos[:] = qpos[b]
-      d.ctrl[:] = ctrl[b]
-      if self.model.nmocap:
-        d.mocap_pos[:], d.mocap_quat[:] = mpos[b], mquat[b]
-      mujoco.mj_forward(self.model, d)
-      mujoco.mj_getState(self.model, d, phys[b], _STATE_SPEC)
-      qpos[b] = d.qpos
+    phys = self.engine.init(self.sys, qpos, ctrl, *self._c_mocap(cam_path, jnp.zeros(B)))
+    qpos = self.engine.qpos(self.sys, phys)
     ok = np.asarray(self._success(params, jnp.asarray(qpos)))
     return EnvState(physics=phys, qpos=qpos, ctrl=ctrl, task=params, cam_path=cam_path,
                     step=np.zeros(B, np.int32), success=ok, ever_success=ok.copy())
 
   def _c_step(self, state: EnvState, command_80, mask_80) -> EnvState:
-    from mujoco import rollout
-    B = state.qpos.shape[0]
-    # Same rule as _targets, in float64 numpy (the C engine's precision).
+    # Same rule as targets(), in float64 numpy (the C engine's precision).
     use = np.asarray(mask_80, bool) & self.slot_has_act
     used = (use.astype(float) @ self._slot_onehot) > 0
     ctrl = np.where(used, np.where(use, np.asarray(command_80, np.float64), 0.0) @ self._slot_onehot,
                     np.asarray(state.ctrl, np.float64))
     ctrl = np.clip(ctrl, self.ctrl_lo, self.ctrl_hi)
-    m = self.model
-    control = ctrl
-    if m.nmocap:
-      t_next = (np.asarray(state.step) + 1) / CONTROL_HZ
-      mpos, mquat = self._mocap_batch(jnp.asarray(state.cam_path), jnp.asarray(t_next))
-      control = np.concatenate([ctrl, np.asarray(mpos, np.float64).reshape(B, -1),
-                                np.asarray(mquat, np.float64).reshape(B, -1)], axis=-1)
-    control = np.repeat(control[:, None], N_SUBSTEPS, axis=1)
-    spec = _CTRL_SPEC if m.nmocap else int(mujoco.mjtState.mjSTATE_CTRL)
-    out, _ = rollout.rollout(m, self._datas, state.physics, control, control_spec=spec,
-                             nstep=N_SUBSTEPS, persistent_pool=False)
-    phys = out[:, -1].copy()
-    qpos = np.zeros((B, m.nq))
-    for b in range(B):
-      mujoco.mj_setState(m, self._scratch, phys[b], _STATE_SPEC)
-      qpos[b] = self._scratch.qpos
+    mocap = self._c_mocap(state.cam_path, (np.asarray(state.step) + 1) / CONTROL_HZ)
+    phys = self.engine.step(self.sys, state.physics, ctrl, *mocap, N_SUBSTEPS)
+    qpos = self.engine.qpos(self.sys, phys)
     ok = np.asarray(self._success(state.task, jnp.asarray(qpos)))
     return state.replace(physics=phys, qpos=qpos, ctrl=ctrl, step=state.step + 1, success=ok,
                          ever_success=np.asarray(state.ever_success) | ok)
 
-  def _start_pose_batch(self, start_noise_rad: float):
-    """The jitted, vmapped :meth:`start_pose` at this σ (one compile per σ and env)."""
-    key = ("start_pose", start_noise_rad)
-    if key not in self._jit_cache:
-      self._jit_cache[key] = jax.jit(jax.vmap(lambda k, q, c: self.start_pose(k, q, c, start_noise_rad)))
-    return self._jit_cache[key]
-
-  def _mjx_reset_noisy(self, start_noise_rad: float):
-    """MJX: the jitted, vmapped :meth:`reset_one` at this σ."""
-    key = ("mjx_reset", start_noise_rad)
-    if key not in self._jit_cache:
-      self._jit_cache[key] = jax.jit(jax.vmap(lambda k: self.reset_one(k, start_noise_rad)))
-    return self._jit_cache[key]
-
-  # ---- batched API ------------------------------------------------------------------------
-  def reset_batch(self, keys, start_noise_rad: float = 0.0) -> EnvState:
+  # ---- the batched API (both backends) ----------------------------------------------------------
+  def reset(self, keys, start_noise_rad: float = 0.0) -> EnvState:
     """``keys (B, 2)`` → batched :class:`EnvState` on this env's backend.
 
     ``start_noise_rad``: each episode's arm starts at a random pose near home
@@ -407,39 +372,56 @@ class Env:
     if not (np.isfinite(noise) and noise >= 0):
       raise ValueError(f"start_noise_rad must be a finite number >= 0, got {start_noise_rad}")
     if self.backend == "mjx":
-      return self.reset(keys) if not noise else self._mjx_reset_noisy(noise)(keys)
-    return self._c_reset(keys, noise)
+      return self._jitted(("mjx_reset", noise), lambda: jax.jit(jax.vmap(lambda k: self.reset_one(k, noise))))(keys)
+    params, qpos, cam_path = jax.vmap(self.initial)(keys)
+    B = qpos.shape[0]
+    ctrl = np.broadcast_to(self.scene.home_ctrl, (B, self.model.nu)).copy()
+    if noise:
+      start = self._jitted(("start_pose", noise),
+                           lambda: jax.jit(jax.vmap(lambda k, q, c: self.start_pose(k, q, c, noise))))
+      qpos, new = start(jnp.asarray(keys), qpos, jnp.asarray(ctrl))
+      arm_act = self.slot_act[self._arm_slots]
+      ctrl[:, arm_act] = np.asarray(new, np.float64)[:, arm_act]  # the others keep their float64 values
+    return self._c_reset_from(params, np.asarray(qpos, np.float64), np.asarray(cam_path, np.float64), ctrl)
 
-  def step_batch(self, state: EnvState, command_80, mask_80) -> EnvState:
-    """One control step of every environment: ``command_80, mask_80 (B, 80)``."""
+  def reset_from(self, params, qpos, cam_path, ctrl) -> EnvState:
+    """A batch started at given positions and targets instead of the task's layout at home.
+
+    Args:
+      params: the episodes' task parameters (leading B), e.g. from :meth:`initial`.
+      qpos: ``(B, nq)`` start positions; ctrl: ``(B, nu)`` start actuator targets.
+      cam_path: ``(B, 10)`` the moving camera's paths (zeros without one).
+    """
+    if self.backend == "mjx":
+      reset = self._jitted(("mjx_reset_from",), lambda: jax.jit(jax.vmap(self.reset_from_one)))
+      return reset(params, jnp.asarray(qpos), jnp.asarray(cam_path), jnp.asarray(ctrl))
+    return self._c_reset_from(params, np.asarray(qpos, np.float64), np.asarray(cam_path, np.float64),
+                              np.asarray(ctrl, np.float64))
+
+  def step(self, state: EnvState, command_80, mask_80) -> EnvState:
+    """One control step of every environment: ``command_80, mask_80 (B, 80)``.
+
+    Active slots become position targets of their actuators (inactive slots
+    keep the previous target), then ``N_SUBSTEPS`` physics steps.
+    """
     for name, x in (("command_80", command_80), ("mask_80", mask_80)):
       if np.shape(x)[-1:] != (layout.COMMAND_DIM,):
         raise ValueError(f"{name} must have shape (B, 80), got {np.shape(x)}")
-    return self.step(state, command_80, mask_80) if self.backend == "mjx" else self._c_step(
-        state, command_80, mask_80)
+    if self.backend == "mjx":
+      return self._jitted(("mjx_step",), lambda: jax.jit(jax.vmap(self.step_one)))(state, command_80, mask_80)
+    return self._c_step(state, command_80, mask_80)
+
+  #: The same methods under their earlier names.
+  reset_batch = reset
+  step_batch = step
 
   # ---- observations ------------------------------------------------------------------------
   def poses(self, state: EnvState):
     """Geom and camera poses ``(B, G, 3), (B, G, 3, 3), (B, C, 3), (B, C, 3, 3)``."""
     if self.backend == "mjx":
-      d = state.physics
-      return d.geom_xpos, d.geom_xmat, d.cam_xpos, d.cam_xmat
-    m, d = self.model, self._scratch
-    B = state.qpos.shape[0]
-    gx, gm = np.zeros((B, m.ngeom, 3)), np.zeros((B, m.ngeom, 3, 3))
-    cx, cm = np.zeros((B, m.ncam, 3)), np.zeros((B, m.ncam, 3, 3))
-    if m.nmocap:  # mocap poses are not part of the physics state: recompute them
-      mpos, mquat = (np.asarray(x, np.float64) for x in self._mocap_batch(
-          jnp.asarray(state.cam_path), jnp.asarray(np.asarray(state.step) / CONTROL_HZ)))
-    for b in range(B):
-      mujoco.mj_setState(m, d, state.physics[b], _STATE_SPEC)
-      if m.nmocap:
-        d.mocap_pos[:], d.mocap_quat[:] = mpos[b], mquat[b]
-      mujoco.mj_kinematics(m, d)
-      mujoco.mj_camlight(m, d)
-      gx[b], gm[b] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
-      cx[b], cm[b] = d.cam_xpos, d.cam_xmat.reshape(-1, 3, 3)
-    return gx, gm, cx, cm
+      return self.engine.poses(self.sys, state.physics)
+    mocap = self._c_mocap(state.cam_path, np.asarray(state.step) / CONTROL_HZ)
+    return self.engine.poses(self.sys, state.physics, *mocap)
 
   def mocap_poses(self, state: EnvState) -> tuple[np.ndarray, np.ndarray]:
     """``mocap_pos (B, M, 3)`` and ``mocap_quat (B, M, 4)`` (wxyz) of every environment now.
@@ -453,8 +435,7 @@ class Env:
       return np.zeros((B, 0, 3)), np.zeros((B, 0, 4))
     if self.backend == "mjx":
       return np.asarray(state.physics.mocap_pos), np.asarray(state.physics.mocap_quat)
-    mpos, mquat = self._mocap_batch(jnp.asarray(state.cam_path), jnp.asarray(np.asarray(state.step) / CONTROL_HZ))
-    return np.asarray(mpos, np.float64), np.asarray(mquat, np.float64)
+    return self._c_mocap(state.cam_path, np.asarray(state.step) / CONTROL_HZ)
 
   def _observe_from_poses(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat):
     return self.observe_one(qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat)[0]
@@ -481,8 +462,11 @@ class Env:
     pos, R = kinematics.fk(self.robot.chain, q)
     J = translation.anchor_jacobian(self.robot.chain, q, self.robot)
     T_world_base = geometry.se3_from_rt(R[anchors_lib.SITE_BASE], pos[anchors_lib.SITE_BASE])
-    p0, p1 = pos[jnp.array([1, 4])], pos[jnp.array([2, 5])]
-    R_m, grip = R[jnp.array([3, 6])], anchors_lib.gripper_openness(self.robot, state80)
+    arms = (0, 1)  # the anchor chain always holds two arms (a single arm's twice)
+    p0 = pos[jnp.array([anchors_lib.site_p0(a) for a in arms])]
+    p1 = pos[jnp.array([anchors_lib.site_p1(a) for a in arms])]
+    R_m = R[jnp.array([anchors_lib.site_frame(a) for a in arms])]
+    grip = anchors_lib.gripper_openness(self.robot, state80)
     if self._kp_chain is not None:  # human hand: anchors from the 21 keypoints
       kp, _ = kinematics.fk(self._kp_chain, kinematics.q_from_qpos(self._kp_chain, qpos))
       h0, h1, hR, hg = anchors_lib.human_anchors(kp)
@@ -542,6 +526,6 @@ def rollout(env: Env, policy: Callable, state: EnvState, n_steps: int):
   succ = []
   for t in range(n_steps):
     cmd, mask = policy(state, t)
-    state = env.step_batch(state, np.asarray(cmd), np.asarray(mask))
+    state = env.step(state, np.asarray(cmd), np.asarray(mask))
     succ.append(np.asarray(state.success))
   return state, np.stack(succ)
