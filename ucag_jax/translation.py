@@ -171,6 +171,16 @@ def _expand_groups(grp: jax.Array, reps: tuple[int, ...]) -> jax.Array:
 
 _N_ROWS = 14
 
+# The motion layout's fields, by name (layout.ARM_FIELDS; p0 and p1 displacements are adjacent).
+_F = layout.ARM_FIELDS
+_DP0, _DP1 = _F["dp0"], _F["dp1"]
+_DP = slice(_DP0.start, _DP1.stop)  # dp0 xyz then dp1 xyz
+assert _DP0.stop == _DP1.start, "dp0 and dp1 must be adjacent in the arm block"
+_SIN, _COS, _GRIP = _F["sin_dpsi"].start, _F["cos_dpsi"].start, _F["gripper"].start
+_ARMS = slice(layout.MOTION_BLOCKS["left"].start, layout.MOTION_BLOCKS["right"].stop)  # left then right block
+# Rows of the anchor Jacobian J (2, 9, 80) per arm (anchor_jacobian): p0 and p1 linear, then angular.
+_J_LIN, _J_ANG = slice(0, 6), slice(6, 9)
+
 
 def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
               state_mask: jax.Array | None = None,
@@ -273,23 +283,23 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
   hand_closed = jnp.where(hand_any, hand_closed, 0).astype(dtype)
 
   # Task rows and their masks, per step: x (H, 2, 7), w (H, 2, 7).
-  arms = g[:, :2 * layout.BLOCK].reshape(H, 2, layout.BLOCK)
-  marm = mmask[:, :2 * layout.BLOCK].reshape(H, 2, layout.BLOCK)
-  w_grp = jnp.stack([marm[..., 0:3].all(-1), marm[..., 3:6].all(-1), marm[..., 6] & marm[..., 7]], -1)
+  arms = g[:, _ARMS].reshape(H, 2, layout.BLOCK)
+  marm = mmask[:, _ARMS].reshape(H, 2, layout.BLOCK)
+  w_grp = jnp.stack([marm[..., _DP0].all(-1), marm[..., _DP1].all(-1), marm[..., _SIN] & marm[..., _COS]], -1)
   w_grp = w_grp & arm_ok[None, :, None]  # (H, 2, 3)
   grp_used = jnp.any(w_grp, axis=0)  # (2, 3): groups valid at some step
   w = _expand_groups(w_grp, _ROWS_PER_GROUP).reshape(H, _N_ROWS)
 
   R_bc = _rotation(T, dtype)
   axis_b = R_bc[:, 2]  # the camera's optical axis in the base frame
-  dp = jnp.sum(arms[..., 0:6].reshape(H, 2, 2, 1, 3) * R_bc, axis=-1)  # camera → base, (H, 2, 2, 3)
-  dpsi = geometry.safe_atan2(arms[..., 6], arms[..., 7])
+  dp = jnp.sum(arms[..., _DP].reshape(H, 2, 2, 1, 3) * R_bc, axis=-1)  # camera → base, (H, 2, 2, 3)
+  dpsi = geometry.safe_atan2(arms[..., _SIN], arms[..., _COS])
   x = jnp.concatenate([dp.reshape(H, 2, 6), (rot_weight_m * dpsi)[..., None]], -1).reshape(H, _N_ROWS)
   x = jnp.where(w, x, 0)
 
   J_ok = _expand_groups(grp_used, _J_ROWS_PER_GROUP)[:, :, None] & joint_cols[None, None]  # (2, 9, 80)
   J = jnp.where(J_ok, J, 0).astype(dtype)
-  A = jnp.concatenate([J[:, 0:6], rot_weight_m * jnp.sum(axis_b[:, None] * J[:, 6:9], axis=1, keepdims=True)],
+  A = jnp.concatenate([J[:, _J_LIN], rot_weight_m * jnp.sum(axis_b[:, None] * J[:, _J_ANG], axis=1, keepdims=True)],
                       axis=1).reshape(_N_ROWS, layout.COMMAND_DIM)
 
   # Scale-aware damped least squares (see the docstring): exact rescaling by c, relative floor on λ'².
@@ -321,8 +331,8 @@ def translate(g: jax.Array, state, T: jax.Array, J: jax.Array, *,
   # Hands: closed + γ (open - closed) where γ is valid; elsewhere the joint solution. γ and its validity go
   # to the hand slots by a 0/1 product (exact: one arm per slot), which keeps the final elementwise
   # fusion small enough to run on the calling thread.
-  gam_ok = marm[..., 8]  # (H, 2)
-  gam = jnp.where(gam_ok, jnp.clip(arms[..., 8], 0.0, 1.0), 0.0)
+  gam_ok = marm[..., _GRIP]  # (H, 2)
+  gam = jnp.where(gam_ok, jnp.clip(arms[..., _GRIP], 0.0, 1.0), 0.0)
   hs = hand_slot.astype(dtype)  # (2, 80)
   gam_slot, use_hand = jnp.split(jnp.concatenate([gam, gam_ok.astype(dtype)], axis=1)
                                  @ jnp.kron(jnp.eye(2, dtype=dtype), hs), 2, axis=1)  # (H, 80) each
