@@ -18,6 +18,7 @@ import pytest
 from ucag_jax import embodiments
 from ucag_jax import families
 from ucag_jax import layout
+from ucag_jax.eval import suites
 from ucag_jax.sim import envs
 from ucag_jax.sim import scenes
 from ucag_jax.sim import scripted
@@ -65,6 +66,7 @@ def test_registration_gives_a_scene_and_the_family_tasks(robot):
   assert scene.objects == scenes.get_scene("panda").objects  # the family's table
   np.testing.assert_array_equal(layout.command_mask(NAME), layout.command_mask("panda"))
   assert [t.name for t in tasks.tasks_for(NAME)] == [t.name for t in tasks.tasks_for("panda")]
+  assert [i.name for i in suites.for_embodiment(NAME).items] == [f"{NAME}/{t.name}" for t in tasks.tasks_for(NAME)]
   # The base stands where the scene spec says (x, y world; z above the table top).
   d = scene.make_data()
   base = d.site(scene.robot_prefix + "ta_base").xpos

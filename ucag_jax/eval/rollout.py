@@ -347,8 +347,7 @@ def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video, post):
   def episode(state, setup_, ctx_):
     def plan(carry, i):
       s, first = carry
-      d = s.physics
-      obs = obs_fn(setup_, d.qpos, d.geom_xpos, d.geom_xmat, d.cam_xpos, d.cam_xmat)
+      obs = obs_fn(setup_, s.qpos, *env.poses(s))
       chunk, mask = policy.act(ctx_, obs, i * k, scripted.targets_80(env, s.ctrl))
 
       def inner(c, j):

@@ -118,6 +118,13 @@ def _build() -> dict[str, Suite]:
 SUITES: dict[str, Suite] = _build()
 
 
+def for_embodiment(embodiment: str) -> Suite:
+  """A suite of one registered embodiment (one registered at run time too) × every task its scene runs."""
+  name = f"{embodiment}_tasks"
+  return Suite(name, _items(embodiment, [t.name for t in tasks_lib.tasks_for(embodiment)], name),
+               f"{embodiment} x its family's tasks")
+
+
 def get_suite(name: str) -> Suite:
   """The suite called ``name``; unknown names raise ``KeyError`` listing the known ones."""
   try:

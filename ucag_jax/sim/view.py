@@ -293,7 +293,7 @@ def still_index(obj_disp_m: np.ndarray) -> int:
 
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(prog="python -m ucag_jax.sim.view", description=__doc__.split("\n")[0])
-  ap.add_argument("--embodiment", default="panda", choices=scenes_lib.SCENE_EMBODIMENTS)
+  ap.add_argument("--embodiment", default="panda", choices=scenes_lib.names())
   ap.add_argument("--steps", type=int, default=None, help="control steps (default: the script's length)")
   ap.add_argument("--out", default=None, help="mp4 path (default runs/view/<embodiment>.mp4)")
   ap.add_argument("--html", default=None, help="brax HTML viewer page to write")
