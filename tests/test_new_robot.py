@@ -54,7 +54,6 @@ def robot(tmp_path_factory):
                                   views=("front", "ta_wrist_cam")))
   yield emb
   embodiments.unregister(NAME)
-  scenes.get_scene.cache_clear()
 
 
 def test_registration_gives_a_scene_and_the_family_tasks(robot):

@@ -268,9 +268,8 @@ def grasp_sites(emb: embodiments.Embodiment) -> tuple[tuple[str, ...], ...]:
   return tuple((compose.ROBOT_PREFIX + m.p1_site,) for m in emb.manipulators)
 
 
-@functools.lru_cache(maxsize=None)
 def get_scene(embodiment: str) -> Scene:
-  """The tabletop :class:`Scene` of a registered embodiment (cached).
+  """The tabletop :class:`Scene` of a registered embodiment (cached per registration).
 
   A built-in's (:data:`~.compose.SCENE_EMBODIMENTS`) is loaded from
   ``assets/scenes``; any other robot registered with a scene spec is composed
@@ -282,6 +281,12 @@ def get_scene(embodiment: str) -> Scene:
   emb = embodiments.get(embodiment) if embodiment in embodiments.names() else None
   if emb is None or emb.scene is None:
     raise KeyError(f"no scene for embodiment {embodiment!r}; scenes exist for: {', '.join(compose.names())}")
+  return _scene_of(emb)
+
+
+@functools.lru_cache(maxsize=None)
+def _scene_of(emb: embodiments.Embodiment) -> Scene:
+  embodiment = emb.name
   if embodiment in compose.SCENE_EMBODIMENTS:
     path = compose.scene_path(embodiment, compose.SCENES_DIR)
     if not path.is_file():
@@ -313,7 +318,7 @@ def build_all(out_dir: str | pathlib.Path = compose.SCENES_DIR,
     path.write_text(compose.build_xml(name))
     paths.append(path)
   if out_dir.resolve() == compose.SCENES_DIR.resolve():
-    get_scene.cache_clear()
+    _scene_of.cache_clear()
   return paths
 
 
