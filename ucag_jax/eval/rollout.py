@@ -55,7 +55,6 @@ from ucag_jax.data import schema
 from ucag_jax.sim import envs as envs_lib
 from ucag_jax.sim import perturb as perturb_lib
 from ucag_jax.sim import render
-from ucag_jax.sim import tasks as tasks_lib
 
 #: Control-step limit per task family (20 Hz): a view of ``families.Family.max_steps``.
 MAX_STEPS = types.MappingProxyType({name: f.max_steps for name, f in families.FAMILIES.items()})
@@ -347,7 +346,7 @@ def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video, post):
   def episode(state, setup_, ctx_):
     def plan(carry, i):
       s, first = carry
-      obs = obs_fn(setup_, s.qpos, *env.poses(s))
+      obs = obs_fn(setup_, env.engine.qpos(env.sys, s.physics), *env.poses(s))  # the physics' own qpos
       chunk, mask = policy.act(ctx_, obs, i * k, scripted.targets_80(env, s.ctrl))
 
       def inner(c, j):
