@@ -10,7 +10,7 @@ writes it as MJCF (what ``assets/scenes/`` holds for the built-ins) and
 from __future__ import annotations
 
 import pathlib
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import mujoco
 import numpy as np

@@ -12,7 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ucag_jax.sim.tasks import base
-from ucag_jax.sim.tasks import predicates
 from ucag_jax.sim.tasks import sampling
 from ucag_jax.sim.tasks import success_states
 
