@@ -4,7 +4,9 @@ The robot is built here from the panda's MJCF under another name (its joints,
 sites and camera renamed, so nothing of the panda's registration is reused),
 written to a temporary directory, registered with a scene spec that stands it
 at another place at the table, and driven through ``Env`` on the C backend by
-the scripted pick. No file of the package is touched.
+the scripted pick (the pick_cube expert of ``ucag_jax.experts``; before that
+package exists, ``sim.scripted``'s grasp motion). No file of the package is
+touched.
 """
 
 from __future__ import annotations
@@ -21,8 +23,12 @@ from ucag_jax import layout
 from ucag_jax.eval import suites
 from ucag_jax.sim import envs
 from ucag_jax.sim import scenes
-from ucag_jax.sim import scripted
 from ucag_jax.sim import tasks
+
+try:  # issue 20 moves the scripted experts into one package (another branch)
+  from ucag_jax import experts
+except ImportError:
+  experts = None
 
 NAME = "test_arm"
 SEEDS = (0, 1)
@@ -82,6 +88,11 @@ def test_a_scene_spec_naming_what_the_model_lacks_is_refused(robot):
 def test_scripted_pick_through_env_on_the_c_backend(robot):
   env = envs.Env(NAME, tasks.get_task("pick_cube"), backend="c", image_size=32, nthread=1)
   keys = np.asarray(jax.vmap(jax.random.PRNGKey)(np.asarray(SEEDS, np.uint32)))
+  if experts is not None:  # the family's expert plan drives the new robot: the task succeeds
+    run = experts.run(env, keys, record=False)
+    assert np.asarray(run.success).all(), run.success
+    return
+  from ucag_jax.sim import scripted  # noqa: PLC0415
   state = env.reset(keys)
   obs = env.observe(state)
   ctl = scripted.Controller(env, plans=(scripted.ArmPlan("grasp", "cube_green"),))
