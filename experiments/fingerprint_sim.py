@@ -47,10 +47,9 @@ def _state_tree(s):
 def _experts():
   try:
     from ucag_jax import experts  # noqa: PLC0415  (after issue 20)
-    return experts
-  except ImportError:
+  except ImportError:  # before issue 20 (the commit the fingerprint was first taken at)
     from ucag_jax.data import experts  # noqa: PLC0415
-    return experts
+  return experts
 
 
 def main(argv=None):

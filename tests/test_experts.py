@@ -135,7 +135,7 @@ def test_several_replan_phases_replan_in_order_keeping_earlier_phases(monkeypatc
   assert expert.replan_steps(first) == (int(ends[1]), int(ends[3]))
   p1, R = expert.controller.anchors(state, obs)[1], np.asarray(obs.R_world)
   st = env.scene.static
-  cubes = [st.object_index(n) for n in tasks._SA_CUBES]
+  cubes = [st.object_index(n) for n in tasks.single_arm.CUBES]
 
   def moved(dx):
     q = np.array(state.qpos)

@@ -4,31 +4,25 @@ The robot is built here from the panda's MJCF under another name (its joints,
 sites and camera renamed, so nothing of the panda's registration is reused),
 written to a temporary directory, registered with a scene spec that stands it
 at another place at the table, and driven through ``Env`` on the C backend by
-the scripted pick (the pick_cube expert of ``ucag_jax.experts``; before that
-package exists, ``sim.scripted``'s grasp motion). No file of the package is
-touched.
+the scripted pick (the family's pick_cube expert, ``ucag_jax.experts``). No
+file of the package is touched.
 """
 
 from __future__ import annotations
 
 import re
 
-import jax
 import numpy as np
 import pytest
 
 from ucag_jax import embodiments
+from ucag_jax import experts
 from ucag_jax import families
 from ucag_jax import layout
 from ucag_jax.eval import suites
 from ucag_jax.sim import envs
 from ucag_jax.sim import scenes
 from ucag_jax.sim import tasks
-
-try:  # issue 20 moves the scripted experts into one package (another branch)
-  from ucag_jax import experts
-except ImportError:
-  experts = None
 
 NAME = "test_arm"
 SEEDS = (0, 1)
@@ -86,21 +80,7 @@ def test_a_scene_spec_naming_what_the_model_lacks_is_refused(robot):
 
 
 def test_scripted_pick_through_env_on_the_c_backend(robot):
+  """The family's pick_cube expert drives the new robot through Env.reset / Env.step: the task succeeds."""
   env = envs.Env(NAME, tasks.get_task("pick_cube"), backend="c", image_size=32, nthread=1)
-  keys = np.asarray(jax.vmap(jax.random.PRNGKey)(np.asarray(SEEDS, np.uint32)))
-  if experts is not None:  # the family's expert plan drives the new robot: the task succeeds
-    run = experts.run(env, keys, record=False)
-    assert np.asarray(run.success).all(), run.success
-    return
-  from ucag_jax.sim import scripted  # noqa: PLC0415
-  state = env.reset(keys)
-  obs = env.observe(state)
-  ctl = scripted.Controller(env, plans=(scripted.ArmPlan("grasp", "cube_green"),))
-  scripts = ctl.scripts(state, obs)
-  cube = env.static.object_qpos_adr[env.static.object_index("cube_green")]
-  z0 = np.asarray(state.qpos)[:, cube + 2]
-  for t in range(ctl.n_steps):
-    state = ctl.step(scripts, state, obs, t)
-    obs = env.observe(state)
-  lift_m = np.asarray(state.qpos)[:, cube + 2] - z0
-  assert (lift_m > 0.08).all(), lift_m  # the plan lifts by 0.15 m
+  run = experts.run(env, experts.seed_keys(SEEDS), record=False)
+  assert np.asarray(run.success).all(), run.success

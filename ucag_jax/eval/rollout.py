@@ -48,6 +48,7 @@ import mujoco
 import numpy as np
 
 from ucag_jax import _pytree
+from ucag_jax import experts
 from ucag_jax import families
 from ucag_jax import geometry
 from ucag_jax import layout
@@ -134,7 +135,6 @@ def start(env, seeds, perturbation=None, instructions: list[str] | None = None):
     ``(state, setup, instructions)``: the batched EnvState, :class:`EvalSetup`
     (leading B), and the B instruction strings actually given to the policy.
   """
-  from ucag_jax.data import experts  # noqa: PLC0415
   seeds = [int(s) for s in seeds]
   keys = jnp.asarray(experts.seed_keys(seeds))
   params, qpos, cam_path = jax.vmap(env.initial)(keys)
@@ -321,8 +321,7 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
       obs = observe(setup, *shard(tuple(np.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state))))))
       if n_video:
         frames.append(jax.tree_util.tree_map(np.asarray, _video_slice(obs, n_video)))
-      from ucag_jax.sim import scripted  # noqa: PLC0415
-      chunk, mask = act(ctx, obs, jnp.asarray(i * k, jnp.int32), scripted.targets_80(env, jnp.asarray(state.ctrl)))
+      chunk, mask = act(ctx, obs, jnp.asarray(i * k, jnp.int32), experts.targets_80(env, jnp.asarray(state.ctrl)))
       chunk, mask = np.asarray(chunk, np.float64), np.asarray(mask)
       for j in range(k):
         state = env.step(state, chunk[:, j], mask)
@@ -340,14 +339,13 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
 def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video, post):
   """The MJX episode: one jitted ``lax.scan`` over re-planning points (compiled once per env, policy,
   post-render spec, length and video count; state, setup and the policy's context are arguments)."""
-  from ucag_jax.sim import scripted  # noqa: PLC0415
   step = jax.vmap(env.step_one)
 
   def episode(state, setup_, ctx_):
     def plan(carry, i):
       s, first = carry
       obs = obs_fn(setup_, env.engine.qpos(env.sys, s.physics), *env.poses(s))  # the physics' own qpos
-      chunk, mask = policy.act(ctx_, obs, i * k, scripted.targets_80(env, s.ctrl))
+      chunk, mask = policy.act(ctx_, obs, i * k, experts.targets_80(env, s.ctrl))
 
       def inner(c, j):
         s, first = c

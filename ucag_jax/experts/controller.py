@@ -41,18 +41,14 @@ DEFAULT_GAIN = 0.5  # fraction of the remaining error commanded per step (damps 
 MAX_YAW_STEP_RAD = 0.15  # per control step
 MAX_TILT_STEP_RAD = 0.1  # per control step, approach axis turning towards Script.approach_world
 
-#: Joints the scripted motion leaves alone, per embodiment. GR1's waist yaw and roll have so
-#: much leverage that damped least squares twists the torso to reach; with the whole waist
-#: frozen, the wrist (roll/pitch within ±0.37 rad) cannot keep the hand's orientation and the
-#: hand turns over. Waist pitch stays free.
-FROZEN_JOINTS: dict[str, tuple[str, ...]] = {"gr1": ("waist_roll",)}
-
-
 def frozen_slots(embodiment: str) -> tuple[int, ...]:
-  """Command slots of :data:`FROZEN_JOINTS` for an embodiment."""
+  """Command slots of the joints the scripted motion leaves alone: the robot's
+  ``SceneSpec.frozen_joints`` (registered with it; e.g. GR1's waist roll, see
+  ``embodiments/builtin.py``)."""
   from ucag_jax import embodiments
-  slot_of = {j: s for s, j in embodiments.get(embodiment).command_joints().items()}
-  return tuple(slot_of[j] for j in FROZEN_JOINTS.get(embodiment, ()))
+  emb = embodiments.get(embodiment)
+  slot_of = {j: s for s, j in emb.command_joints().items()}
+  return tuple(slot_of[j] for j in (emb.scene.frozen_joints if emb.scene is not None else ()))
 
 
 # ---- steps towards the targets -----------------------------------------------------------------

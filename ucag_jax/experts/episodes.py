@@ -42,7 +42,7 @@ def to_episodes(env, result: ExpertRun, *, depth: bool = True, rgb: bool = True,
   scene, task = env.scene, env.task
   emb = embodiments.get(scene.embodiment)
   is_hand = emb.family == "human_hand"
-  domain = schema.FAMILY_DOMAIN[emb.family]
+  domain = emb.family_record.domain
   fr = result.frames
   arm_valid = np.arange(2) < len(emb.manipulators)
   cmd_mask = np.zeros(layout.COMMAND_DIM, bool) if is_hand else np.asarray(env.robot.command_mask, bool)

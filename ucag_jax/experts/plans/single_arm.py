@@ -29,9 +29,9 @@ from ucag_jax.sim import tasks
 # random start pose (experts.run's start_noise_rad) the gripper comes upright before it reaches the
 # object instead of keeping its start tilt (up to ~45 deg at 0.3 rad per joint: the grasp then misses).
 _P_APPROACH = jnp.array([0.0, 0.0, -1.0])
-# The task's choice indices refer to these (tasks.py defines their order).
-CUBES = tasks._SA_CUBES
-PLATES = tasks._SA_PLATES
+# The task's choice indices refer to these (sim/tasks/single_arm.py defines their order).
+CUBES = tasks.single_arm.CUBES
+PLATES = tasks.single_arm.PLATES
 SIDES_Y = (1.0, -1.0)  # "left" is +y, "right" is -y (tasks.SIDES order)
 
 

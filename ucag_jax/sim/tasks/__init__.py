@@ -91,7 +91,3 @@ from ucag_jax.sim.tasks import humanoid
 from ucag_jax.sim.tasks.single_arm import PickBread, PickCube, PlaceCubeOnPlate, PushCube, StackCubes
 from ucag_jax.sim.tasks.bimanual import CubesInBox, HandoverBlock, LiftTray, PlaceCubeSidePlate
 from ucag_jax.sim.tasks.humanoid import HandoverObject, LiftObject, ObjectInBox, TrayToPlate
-
-# Compatibility until the experts package stops using them (issue 20): use single_arm.CUBES / PLATES.
-_SA_CUBES = single_arm.CUBES
-_SA_PLATES = single_arm.PLATES
