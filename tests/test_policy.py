@@ -21,31 +21,33 @@ import _policy_util as U
 # ---- building blocks -----------------------------------------------------------------------
 def test_nn_block_shapes():
   k = jax.random.split(jax.random.key(0), 8)
+  mat = nn.materialize  # every layer's params from its spec
   x = jax.ShapeDtypeStruct((2, 5, 16), jnp.float32)
   shape = lambda f, *a: jax.eval_shape(f, *a).shape  # noqa: E731
-  assert shape(lambda x: nn.dense_apply(nn.init_dense(k[1], 16, 7), x), x) == (2, 5, 7)
-  assert shape(lambda x: nn.layernorm_apply(nn.init_layernorm(16), x), x) == (2, 5, 16)
-  assert shape(lambda x: nn.mlp_apply(nn.init_mlp(k[2], 16, 32, 3), x), x) == (2, 5, 3)
-  assert shape(lambda x: nn.residual_block_apply(nn.init_residual_block(k[3], 16, 32), x), x) == (2, 5, 16)
+  assert shape(lambda x: nn.dense_apply(mat(nn.dense_spec(16, 7), k[1]), x), x) == (2, 5, 7)
+  assert shape(lambda x: nn.layernorm_apply(mat(nn.layernorm_spec(16), k[0]), x), x) == (2, 5, 16)
+  assert shape(lambda x: nn.mlp_apply(mat(nn.mlp_spec(16, 32, 3), k[2]), x), x) == (2, 5, 3)
+  assert shape(lambda x: nn.residual_block_apply(mat(nn.residual_block_spec(16, 32), k[3]), x), x) == (2, 5, 16)
   kv = jax.ShapeDtypeStruct((2, 9, 12), jnp.float32)
-  att = lambda x, kv: nn.attention_apply(nn.init_attention(k[5], 16, 12), x, kv, None, n_heads=4)  # noqa: E731
+  att = lambda x, kv: nn.attention_apply(mat(nn.attention_spec(16, 12), k[5]), x, kv, None, n_heads=4)  # noqa: E731
   assert shape(att, x, kv) == (2, 5, 16)
-  enc = jax.eval_shape(lambda: nn.init_encoder(k[6], 3, 16, 64))
+  enc = jax.eval_shape(lambda: mat(nn.encoder_spec(3, 16, 64), k[6]))
   assert jax.tree.leaves(enc["layers"])[0].shape[0] == 3
   assert shape(lambda e, x: nn.encoder_apply(e, x, jnp.ones((2, 5), bool), n_heads=4), enc, x) == (2, 5, 16)
   img = jax.ShapeDtypeStruct((2, 3, 32, 32, 3), jnp.float32)
-  assert shape(lambda i: nn.patch_embed_apply(nn.init_patch_embed(k[0], 8, 16), i, 8), img) == (2, 3, 16, 16)
+  assert shape(lambda i: nn.patch_embed_apply(mat(nn.patch_embed_spec(8, 16), k[0]), i, 8), img) == (2, 3, 16, 16)
   ids = jax.ShapeDtypeStruct((1, 3), jnp.uint8)
-  assert shape(lambda i: nn.embedding_apply(nn.init_byte_embed(k[1], 16), i), ids) == (1, 3, 16)
-  assert jax.eval_shape(lambda: nn.init_byte_embed(k[1], 16))["table"].shape == (256, 16)
-  assert nn.position_apply(nn.init_position(k[2], 10, 16, "learned"), 10, 16).shape == (10, 16)
-  assert nn.position_apply(nn.init_position(k[2], 16, 16, "sincos"), 16, 16, grid2d=True).shape == (16, 16)
+  assert shape(lambda i: nn.embedding_apply(mat(nn.byte_embed_spec(16), k[1]), i), ids) == (1, 3, 16)
+  assert jax.eval_shape(lambda: mat(nn.byte_embed_spec(16), k[1]))["table"].shape == (256, 16)
+  assert nn.position_apply(mat(nn.position_spec(10, 16, "learned"), k[2]), 10, 16).shape == (10, 16)
+  assert nn.position_apply(mat(nn.position_spec(16, 16, "sincos"), k[2]), 16, 16, grid2d=True).shape == (16, 16)
 
 
 @U.fast_jit
 def _norms(x):
-  return (nn.layernorm_apply(nn.init_layernorm(16), x), nn.rmsnorm_apply(nn.init_rmsnorm(16), x),
-          nn.layernorm_apply(nn.init_layernorm(16), x.astype(jnp.bfloat16)))
+  key = jax.random.key(0)  # norms have no random leaves
+  ln, rms = nn.materialize(nn.layernorm_spec(16), key), nn.materialize(nn.rmsnorm_spec(16), key)
+  return nn.layernorm_apply(ln, x), nn.rmsnorm_apply(rms, x), nn.layernorm_apply(ln, x.astype(jnp.bfloat16))
 
 
 def test_norms_by_numpy():
@@ -71,7 +73,7 @@ def test_patchify_matches_numpy_loop():
 @U.fast_jit
 def _attention_case(key):
   k = jax.random.split(key, 3)
-  p = nn.init_attention(k[0], 8)
+  p = nn.materialize(nn.attention_spec(8), k[0])
   x = jax.random.normal(k[1], (3, 4, 8))
   kv = jax.random.normal(k[2], (3, 6, 8))
   mask = jnp.array([[True] * 6, [True, True, False, False, False, False], [False] * 6])

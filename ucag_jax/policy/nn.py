@@ -88,11 +88,6 @@ def dense_spec(d_in: int, d_out: int, *, bias: bool = True, scale: float = 1.0) 
   return p
 
 
-def init_dense(key, d_in: int, d_out: int, *, bias: bool = True, scale: float = 1.0) -> dict:
-  """:func:`dense_spec` materialised."""
-  return materialize(dense_spec(d_in, d_out, bias=bias, scale=scale), key)
-
-
 def dense_apply(p: dict, x: jax.Array, dtype=None) -> jax.Array:
   """``x (*, d_in) -> (*, d_out)``; weights cast to ``dtype`` (default: x's dtype)."""
   dtype = x.dtype if dtype is None else dtype
@@ -106,11 +101,6 @@ def dense_apply(p: dict, x: jax.Array, dtype=None) -> jax.Array:
 def layernorm_spec(d: int) -> dict:
   """LayerNorm params: ``scale (d,)`` ones, ``bias (d,)`` zeros."""
   return {"scale": Init((d,), value=1.0), "bias": Init((d,))}
-
-
-def init_layernorm(d: int) -> dict:
-  """:func:`layernorm_spec` as arrays (no randomness)."""
-  return {"scale": jnp.ones((d,), jnp.float32), "bias": jnp.zeros((d,), jnp.float32)}
 
 
 def layernorm_apply(p: dict, x: jax.Array, eps: float = 1e-6) -> jax.Array:
@@ -127,11 +117,6 @@ def rmsnorm_spec(d: int) -> dict:
   return {"scale": Init((d,), value=1.0)}
 
 
-def init_rmsnorm(d: int) -> dict:
-  """:func:`rmsnorm_spec` as arrays."""
-  return {"scale": jnp.ones((d,), jnp.float32)}
-
-
 def rmsnorm_apply(p: dict, x: jax.Array, eps: float = 1e-6) -> jax.Array:
   """``(*, D) -> (*, D)``: ``x / rms(x) * scale`` in float32, returned in x's dtype."""
   x32 = x.astype(jnp.float32)
@@ -145,11 +130,6 @@ def mlp_spec(d_in: int, d_hidden: int, d_out: int, *, out_scale: float = 1.0) ->
   return {"fc1": dense_spec(d_in, d_hidden), "fc2": dense_spec(d_hidden, d_out, scale=out_scale)}
 
 
-def init_mlp(key, d_in: int, d_hidden: int, d_out: int, *, out_scale: float = 1.0) -> dict:
-  """:func:`mlp_spec` materialised."""
-  return materialize(mlp_spec(d_in, d_hidden, d_out, out_scale=out_scale), key)
-
-
 def mlp_apply(p: dict, x: jax.Array, dtype=None) -> jax.Array:
   """``(*, d_in) -> (*, d_out)``."""
   return dense_apply(p["fc2"], jax.nn.gelu(dense_apply(p["fc1"], x, dtype)), dtype)
@@ -158,11 +138,6 @@ def mlp_apply(p: dict, x: jax.Array, dtype=None) -> jax.Array:
 def residual_block_spec(d: int, d_hidden: int) -> dict:
   """Pre-norm residual MLP block ``x + mlp(ln(x))``: ``norm``, ``mlp (d -> d_hidden -> d)``."""
   return {"norm": layernorm_spec(d), "mlp": mlp_spec(d, d_hidden, d)}
-
-
-def init_residual_block(key, d: int, d_hidden: int) -> dict:
-  """:func:`residual_block_spec` materialised."""
-  return materialize(residual_block_spec(d, d_hidden), key)
 
 
 def residual_block_apply(p: dict, x: jax.Array, dtype=None) -> jax.Array:
@@ -180,11 +155,6 @@ def attention_spec(d: int, d_kv: Optional[int] = None) -> dict:
   return {"q": dense_spec(d, d), "k": dense_spec(d_kv, d), "v": dense_spec(d_kv, d), "o": dense_spec(d, d)}
 
 
-def init_attention(key, d: int, d_kv: Optional[int] = None) -> dict:
-  """:func:`attention_spec` materialised."""
-  return materialize(attention_spec(d, d_kv), key)
-
-
 #: Attention implementations: our einsum + masked softmax (float32 logits), or
 #: ``jax.nn.dot_product_attention`` with XLA's or cuDNN's (fused, GPU) kernel.
 ATTENTION_IMPLS = ("einsum", "xla", "cudnn")
@@ -195,7 +165,7 @@ def attention_apply(p: dict, x_BxLxD: jax.Array, kv_BxMxC: jax.Array, mask_BxM: 
   """Cross-attention of queries ``x`` over keys/values ``kv`` with a boolean key mask.
 
   Args:
-    p: :func:`init_attention` params.
+    p: :func:`attention_spec` params (materialised).
     x_BxLxD: ``(B, L, D)`` queries.
     kv_BxMxC: ``(B, M, C)`` keys/values (``C = d_kv``).
     mask_BxM: ``(B, M)`` bool, True where a key may be attended; None = all.
@@ -254,11 +224,6 @@ def encoder_layer_spec(d: int, d_mlp: int) -> dict:
           "mlp": mlp_spec(d, d_mlp, d)}
 
 
-def init_encoder_layer(key, d: int, d_mlp: int) -> dict:
-  """:func:`encoder_layer_spec` materialised."""
-  return materialize(encoder_layer_spec(d, d_mlp), key)
-
-
 def _dropout(x, rate, key):
   if key is None or rate <= 0.0:
     return x
@@ -290,11 +255,6 @@ def encoder_spec(n_layers: int, d: int, d_mlp: int) -> dict:
   return {"layers": stacked, "norm": layernorm_spec(d)}
 
 
-def init_encoder(key, n_layers: int, d: int, d_mlp: int) -> dict:
-  """:func:`encoder_spec` materialised."""
-  return materialize(encoder_spec(n_layers, d, d_mlp), key)
-
-
 def encoder_apply(p: dict, x_BxLxD: jax.Array, mask_BxL: Optional[jax.Array], *, n_heads: int,
                   dtype=None, dropout: float = 0.0, key=None, impl: str = "einsum") -> jax.Array:
   """Run every layer (``lax.scan``) then the final norm: ``(B, L, D) -> (B, L, D)``."""
@@ -314,11 +274,6 @@ def encoder_apply(p: dict, x_BxLxD: jax.Array, mask_BxL: Optional[jax.Array], *,
 def patch_embed_spec(patch: int, d: int, channels: int = 3) -> dict:
   """Patch embedding as one dense over flattened ``patch × patch × C`` pixels."""
   return {"proj": dense_spec(patch * patch * channels, d)}
-
-
-def init_patch_embed(key, patch: int, d: int, channels: int = 3) -> dict:
-  """:func:`patch_embed_spec` materialised."""
-  return materialize(patch_embed_spec(patch, d, channels), key)
 
 
 def patchify(img_xSxSxC: jax.Array, patch: int) -> jax.Array:
@@ -343,11 +298,6 @@ def embedding_spec(n: int, d: int, std: float = 0.02) -> dict:
   return {"table": Init((n, d), std=std)}
 
 
-def init_embedding(key, n: int, d: int, std: float = 0.02) -> dict:
-  """:func:`embedding_spec` materialised."""
-  return materialize(embedding_spec(n, d, std), key)
-
-
 def embedding_apply(p: dict, ids: jax.Array, dtype=None) -> jax.Array:
   """``ids (*,) int -> (*, D)``."""
   return _cast(jnp.take(p["table"], jnp.asarray(ids, jnp.int32), axis=0), dtype)
@@ -356,11 +306,6 @@ def embedding_apply(p: dict, ids: jax.Array, dtype=None) -> jax.Array:
 def byte_embed_spec(d: int) -> dict:
   """Byte embedding: one row per byte value (256)."""
   return embedding_spec(256, d)
-
-
-def init_byte_embed(key, d: int) -> dict:
-  """:func:`byte_embed_spec` materialised."""
-  return materialize(byte_embed_spec(d), key)
 
 
 def sincos_1d(n: int, d: int) -> np.ndarray:
@@ -390,11 +335,6 @@ def position_spec(n: int, d: int, kind: str = "learned") -> dict:
   if kind == "sincos":
     return {}
   raise ValueError(f"unknown position embedding {kind!r}; expected 'learned' or 'sincos'")
-
-
-def init_position(key, n: int, d: int, kind: str = "learned") -> dict:
-  """:func:`position_spec` materialised."""
-  return materialize(position_spec(n, d, kind), key)
 
 
 def position_apply(p: dict, n: int, d: int, dtype=None, grid2d: bool = False) -> jax.Array:
