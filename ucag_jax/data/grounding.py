@@ -296,7 +296,7 @@ class GroundLoader:
     batch_size: B.
     n_views: K slots (a set with fewer views leaves the rest masked).
     seed: ``batch(step)`` depends only on ``(seed, step)``.
-    colour_jitter: see :func:`ucag_jax.data.loader.colour_jitter`.
+    colour_jitter: see :func:`ucag_jax.data.views.colour_jitter`.
     shift_px: random-shift bound in pixels (labels shift with the image).
     text_len: instruction bytes.
   """
@@ -319,7 +319,7 @@ class GroundLoader:
             "seed": self.seed}
 
   def batch(self, step: int) -> GroundBatch:
-    from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
+    from ucag_jax.data import views as views_lib  # noqa: PLC0415
     rng = np.random.default_rng([self.seed, int(step), 7])
     B, K = self.batch_size, self.n_views
     S = self.sets[0].rgb.shape[2]
@@ -330,7 +330,7 @@ class GroundLoader:
       i = int(rng.integers(len(gs)))
       k = min(K, gs.rgb.shape[1])
       rgb, (dx, dy) = _shift(rng, gs.rgb[i, :k], self.shift_px)
-      out["rgb"][b, :k] = loader_lib.colour_jitter(rng, rgb, self.colour_jitter)
+      out["rgb"][b, :k] = views_lib.colour_jitter(rng, rgb, self.colour_jitter)
       out["view_mask"][b, :k] = gs.view_mask[i, :k]
       phrases = gs.instructions[i]
       out["text"][b], out["text_mask"][b] = schema.text_bytes(phrases[int(rng.integers(len(phrases)))],

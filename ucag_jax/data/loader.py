@@ -64,6 +64,7 @@ from ucag_jax import layout
 from ucag_jax.data import grounding as grounding_lib
 from ucag_jax.data import schema
 from ucag_jax.data import views as views_lib
+from ucag_jax.data.views import colour_jitter  # noqa: F401  (loader.colour_jitter, as before)
 
 log = logging.getLogger(__name__)
 
@@ -237,27 +238,6 @@ def _resize(img: np.ndarray, S: int) -> np.ndarray:
     return img
   interp = cv2.INTER_AREA if img.shape[0] > S else cv2.INTER_LINEAR
   return cv2.resize(img, (S, S), interpolation=interp)
-
-
-def colour_jitter(rng: np.random.Generator, rgb_KxSxSx3: np.ndarray, amount: float) -> np.ndarray:
-  """Brightness, contrast and saturation jitter, one draw per sample (all its views).
-
-  Args:
-    rgb_KxSxSx3: uint8 views.
-    amount: each factor is drawn from ``[1 - amount, 1 + amount]``.
-
-  Returns:
-    uint8 of the same shape.
-  """
-  if amount <= 0:
-    return rgb_KxSxSx3
-  b, c, s = rng.uniform(1 - amount, 1 + amount, 3)
-  x = rgb_KxSxSx3.astype(np.float32) / 255.0
-  grey = x.mean(-1, keepdims=True)
-  x = grey + s * (x - grey)  # saturation
-  x = x.mean((-3, -2, -1), keepdims=True) + c * (x - x.mean((-3, -2, -1), keepdims=True))  # contrast
-  x = b * x  # brightness
-  return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
 
 
 @functools.lru_cache(maxsize=None)

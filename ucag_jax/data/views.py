@@ -3,7 +3,7 @@
 Simulated episodes keep the state of every frame (``qpos`` plus the mocap
 poses of a moving camera), so any camera can be rendered afterwards with the
 same ray-cast renderer the environments use (:mod:`ucag_jax.sim.render`).
-View augmentation re-samples the pose of a camera, renders the new view and
+Image augmentation: :func:`colour_jitter`. View augmentation re-samples the pose of a camera, renders the new view and
 recomputes every camera-frame label for it: since the labels are computed
 from world-frame anchors and ``T_world_cam`` (:func:`ucag_jax.anchors.motion_chunk`),
 replacing ``T_world_cam`` by the perturbed pose and ``T_base_cam`` by
@@ -115,3 +115,24 @@ class SceneRenderer:
 def scene_renderer(embodiment: str, image_size: int) -> SceneRenderer:
   """A cached :class:`SceneRenderer` per (embodiment, size)."""
   return SceneRenderer(embodiment, image_size)
+
+
+def colour_jitter(rng: np.random.Generator, rgb_KxSxSx3: np.ndarray, amount: float) -> np.ndarray:
+  """Brightness, contrast and saturation jitter, one draw per sample (all its views).
+
+  Args:
+    rgb_KxSxSx3: uint8 views.
+    amount: each factor is drawn from ``[1 - amount, 1 + amount]``.
+
+  Returns:
+    uint8 of the same shape.
+  """
+  if amount <= 0:
+    return rgb_KxSxSx3
+  b, c, s = rng.uniform(1 - amount, 1 + amount, 3)
+  x = rgb_KxSxSx3.astype(np.float32) / 255.0
+  grey = x.mean(-1, keepdims=True)
+  x = grey + s * (x - grey)  # saturation
+  x = x.mean((-3, -2, -1), keepdims=True) + c * (x - x.mean((-3, -2, -1), keepdims=True))  # contrast
+  x = b * x  # brightness
+  return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
