@@ -100,7 +100,7 @@ class OraclePolicy:
 
   def __init__(self, env):
     from ucag_jax import experts  # noqa: PLC0415
-    if env.scene.family == "human_hand":
+    if env.scene.family_record.human:
       raise ValueError("the oracle drives robots only (the human hand has no command slots)")
     self.expert = experts.Expert(env)
     ctl = self.expert.controller
