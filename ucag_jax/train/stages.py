@@ -320,8 +320,10 @@ def _loss_fn(cfg: TrainConfig, pcfg):
   return loss_fn
 
 
-def _initial_params(cfg: TrainConfig, pcfg):
-  """Fresh params (stage 1) or stage N−1's, training it first if needed; ``cfg`` unresolved."""
+def _initial_params(cfg: TrainConfig, pcfg, **fit_kw):
+  """Fresh params (stage 1) or stage N−1's, training it first if needed; ``cfg`` unresolved.
+
+  ``fit_kw``: :func:`run_stage`'s ``progress`` / ``tensorboard``, for the stages trained first."""
   from ucag_jax.policy import model as model_lib  # noqa: PLC0415
   params = model_lib.init_policy(jax.random.PRNGKey(cfg.seed), pcfg)
   if cfg.init_from:
@@ -335,7 +337,7 @@ def _initial_params(cfg: TrainConfig, pcfg):
         f"the one under {prev.run_dir} is unfinished")
     _say(f"stage {cfg.stage} starts from stage {prev.stage}'s checkpoint; {why}, so training stage "
          f"{prev.stage} first")
-    path = run_stage(prev, as_dependency=True)  # raises loop.TimeLimitReached if it stops early
+    path = run_stage(prev, as_dependency=True, **fit_kw)  # raises loop.TimeLimitReached if it stops early
   _check_policy_matches(path, cfg, prev.stage)
   ck = ckpt_lib.restore(path, target_like={"params": params},
                         hint=f"run `make train STAGE={prev.stage}` first")
@@ -407,7 +409,7 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
     params = model_lib.init_policy(jax.random.PRNGKey(c.seed), pcfg)
     parent = ckpt_lib.read_meta(partial).get("config", {}).get("parent")
   else:
-    params, parent = _initial_params(cfg, pcfg)
+    params, parent = _initial_params(cfg, pcfg, progress=progress, tensorboard=tensorboard)
   from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
   from ucag_jax.train import losses  # noqa: PLC0415
   if c.stage == 0:
