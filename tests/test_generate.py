@@ -113,3 +113,39 @@ def test_generate_makes_noisy_and_random_start_shards(tmp_path):
   home = np.array(eps[0].proprio[0])
   assert any(np.abs(e.proprio[0] - home).max() > 0.05 for e in eps[1:])  # not all from one pose
   assert all(e.meta.named_objects for e in eps)
+
+
+def _store_arrays(root):
+  from ucag_jax.data import store
+  return {(e.meta.embodiment, e.meta.task, e.meta.seed): e for e in store.open_dataset(root)}
+
+
+@pytest.mark.slow  # ~1.5 min: a second process compiles its own programs
+def test_worker_processes_fill_the_store_the_serial_generator_fills(tmp_path, capsys):
+  """``--workers 2``: this process is part 0, a child process part 1; the store holds the serial
+  generator's episodes, array for array. A failing part is named with its log."""
+  args = ["--embodiments", "panda", "--tasks", "pick_cube", "--episodes", "2", "--per-shard", "1",
+          "--backend", "c", "--image-size", "16", "--start-noise", "0", "--action-noise", "0", "--no-progress"]
+  assert generate.main(["--out", str(tmp_path / "par"), "--workers", "2", *args]) == 0
+  assert (tmp_path / "par" / "logs" / "part1of2.log").exists()
+  assert generate.main(["--out", str(tmp_path / "ser"), "--workers", "1", *args]) == 0
+  par, ser = _store_arrays(tmp_path / "par"), _store_arrays(tmp_path / "ser")
+  assert sorted(par) == sorted(ser) and len(par) == 2
+  for k in par:
+    for f in ("command", "proprio", "p1_world", "gripper", "rgb"):
+      np.testing.assert_array_equal(getattr(par[k], f), getattr(ser[k], f), err_msg=f"{k} {f}")
+  # A child that cannot start: the error names its log; the store is complete all the same (part 0 steals).
+  kw = dict(embodiments=("panda",), episodes=generate.mixture_from_args(2, 0.0, None, 0.0), per_shard=1,
+            backend="c", image_size=16, tasks=("pick_cube",))
+  with pytest.raises(RuntimeError, match=r"part1of2\.log \(exit 2\)"):
+    generate.generate_parallel(tmp_path / "par", 2, ["--out", str(tmp_path / "par"), "--no-such-flag"],
+                               progress=False, **kw)
+
+
+def test_workers_and_part_are_exclusive(tmp_path):
+  with pytest.raises(SystemExit):
+    generate.main(["--out", str(tmp_path), "--part", "0/2", "--workers", "2"])
+  with pytest.raises(SystemExit):
+    generate.main(["--out", str(tmp_path), "--workers", "0"])
+  assert generate.default_workers("mjx") == 1
+  assert 1 <= generate.default_workers("c") <= generate.MAX_WORKERS

@@ -34,7 +34,12 @@ a process whose tasks are quick helps the slow ones. A shard is claimed
 through an exclusive lock on ``claims/<shard>.lock`` (fcntl; released when
 the shard is written or its process dies), so no shard is made twice and a
 killed process's shards are free for the next run. The processes must share
-one machine. ``--report`` prints the tables of what is on disk without
+one machine. ``--workers N`` starts those N processes itself (this one is part
+0; the others' output goes to ``logs/part<I>of<N>.log`` under the store); the
+default is one per core, up to :data:`MAX_WORKERS`, on the C backend (a C
+rollout and its rendering keep about one core busy) and one on MJX (one
+device). ``make data`` and the training recipe's automatic generation use
+it. ``--report`` prints the tables of what is on disk without
 generating anything.
 
 ``--scale`` multiplies every episode count of the mixture (the default is
@@ -52,8 +57,10 @@ import dataclasses
 import json
 import os
 import pathlib
+import subprocess
 import sys
 import time
+from typing import Sequence
 
 from ucag_jax import _parts
 
@@ -63,6 +70,7 @@ DEFAULT_ROOT = "runs/data/default"
 DEFAULT_EMBODIMENTS = ("panda", "aloha", "gr1", "human_hand")
 DEFAULT_EPISODES = 8  # per task and variant of a uniform mixture (``--episodes N``)
 DEFAULT_PER_SHARD = 8
+MAX_WORKERS = 4  # default generator processes at most (each holds ~2 GB: its own compiled programs)
 MAX_ATTEMPT_FACTOR = 3  # give up on a shard after this many times its size in attempts
 NOISE_VARIANT = "noise"  # the shards of noise-injected demonstrations
 
@@ -367,12 +375,82 @@ def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBO
   return not on_disk(root, embodiments, episodes, per_shard, scale, tasks)[1]
 
 
-def ensure_default(root: str | os.PathLike = DEFAULT_ROOT, **kw) -> pathlib.Path:
-  """Generate the default mixture under ``root`` if it is missing or incomplete (says so)."""
+def default_workers(backend: str | None = None) -> int:
+  """Generator processes for ``backend`` (None: the JAX device's): one per core up to
+  :data:`MAX_WORKERS` on the C backend, 1 on MJX."""
+  if backend is None:
+    from ucag_jax.sim import envs  # noqa: PLC0415
+    backend = envs.default_backend()
+  return 1 if backend == "mjx" else max(1, min(MAX_WORKERS, os.cpu_count() or 1))
+
+
+def start_part(root: str | os.PathLike, i: int, n: int, cli_args: list[str]) -> tuple[subprocess.Popen, pathlib.Path]:
+  """Start ``python -m ucag_jax.data.generate <cli_args> --part i/n`` in the background.
+
+  Its output goes to ``<root>/logs/part<i>of<n>.log``; returns the process and that path.
+  """
+  log_path = pathlib.Path(root) / "logs" / f"part{i}of{n}.log"
+  log_path.parent.mkdir(parents=True, exist_ok=True)
+  cmd = [sys.executable, "-m", "ucag_jax.data.generate", *cli_args, "--part", f"{i}/{n}", "--workers", "1",
+         "--no-progress"]
+  with open(log_path, "w") as log:
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), log_path
+
+
+def wait_parts(procs: Sequence[tuple[subprocess.Popen, "str | os.PathLike"]]) -> None:
+  """Wait for :func:`start_part` processes; ``RuntimeError`` naming the log of each that failed."""
+  _raise_failed([(p.wait(), path) for p, path in procs])
+
+
+def _raise_failed(results: Sequence[tuple[int, pathlib.Path]]) -> None:
+  failed = [(rc, path) for rc, path in results if rc != 0]
+  if failed:
+    tails = "; ".join(f"{path} (exit {rc}): {_tail(path)}" for rc, path in failed)
+    raise RuntimeError(f"{len(failed)} of {len(results)} generator process(es) failed: {tails}. The finished "
+                       "shards are kept: run the same command again to complete the store")
+
+
+def generate_parallel(root: str | os.PathLike, workers: int, cli_args: list[str], progress: bool = True,
+                      first_part: int = 0, **kw) -> list[dict]:
+  """:func:`generate` as ``workers`` processes filling ``root`` together (``--part I/N``).
+
+  This process is part ``first_part`` (``kw``: :func:`generate`'s arguments);
+  parts ``first_part + 1 .. N-1`` run ``python -m ucag_jax.data.generate``
+  with ``cli_args`` (the same store and mixture on the command line), their
+  output in ``<root>/logs/``; parts below ``first_part`` are someone else's
+  (e.g. :func:`start_part` in the background). Returns the statistics of
+  every shard of the mixture on disk. A part that fails raises
+  ``RuntimeError`` naming its log (the shards it finished are kept).
+  """
+  root = pathlib.Path(root)
+  if workers <= 1:
+    return generate(root, progress=progress, **kw)
+  procs = [start_part(root, i, workers, cli_args) for i in range(first_part + 1, workers)]
+  try:
+    generate(root, progress=progress, part=(first_part, workers), **kw)
+  finally:
+    results = [(p.wait(), path) for p, path in procs]
+  _raise_failed(results)
+  keep = {k: kw[k] for k in ("embodiments", "episodes", "per_shard", "scale", "tasks") if k in kw}
+  return on_disk(root, **keep)[0]
+
+
+def _tail(path: "str | os.PathLike", n: int = 3) -> str:
+  lines = [x for x in pathlib.Path(path).read_text(errors="replace").splitlines() if x.strip()]
+  return " | ".join(lines[-n:]) or "(empty log)"
+
+
+def ensure_default(root: str | os.PathLike = DEFAULT_ROOT, workers: int | None = None, **kw) -> pathlib.Path:
+  """Generate the default mixture under ``root`` if it is missing or incomplete (says so).
+
+  ``workers``: generator processes (default :func:`default_workers`); with
+  ``kw`` (other :func:`generate` arguments) it runs in this process alone.
+  """
   if not is_complete(root, **kw):
-    print(f"[data] the default mixture under {root} is missing or incomplete: generating it "
-          "(resumable; `make data` does the same)", flush=True)
-    stats = generate(root, **kw)
+    n = 1 if kw else (default_workers() if workers is None else int(workers))
+    print(f"[data] the default mixture under {root} is missing or incomplete: generating it with {n} "
+          "process(es) (resumable; `make data` does the same)", flush=True)
+    stats = generate_parallel(root, n, ["--out", str(root)], **kw) if n > 1 else generate(root, **kw)
     print(report(stats), flush=True)
   return pathlib.Path(root)
 
@@ -397,6 +475,19 @@ def mixture_from_args(episodes: int | None = None, action_noise_rad: float | Non
   return mix
 
 
+def _without_flag(argv: list[str], flag: str) -> list[str]:
+  """``argv`` without ``flag VALUE`` / ``flag=VALUE``."""
+  out, skip = [], False
+  for a in argv:
+    if skip:
+      skip = False
+    elif a == flag:
+      skip = True
+    elif not a.startswith(flag + "="):
+      out.append(a)
+  return out
+
+
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(prog="python -m ucag_jax.data.generate", description=__doc__.split("\n")[0])
   ap.add_argument("--out", default=DEFAULT_ROOT, help="store root (default %(default)s)")
@@ -413,6 +504,9 @@ def main(argv=None) -> int:
   ap.add_argument("--part", default=None, help="I/N: the I-th of N generators filling one store (0-based): its block of shards, "
                   "then shards the others have not started")
   ap.add_argument("--report", action="store_true", help="print the tables of what is on disk; generate nothing")
+  ap.add_argument("--workers", type=int, default=None, metavar="N",
+                  help="generator processes filling the store together (default: one per core up to "
+                       f"{MAX_WORKERS} on the C backend, 1 on MJX); not with --part")
   ap.add_argument("--action-noise", type=float, default=None, metavar="RAD",
                   help="sigma of the noise on the executed arm targets of the noisy share, labels stay the "
                        f"expert's (recovery demonstrations; default {DEFAULT_MIXTURE.action_noise_rad}; 0: none)")
@@ -444,9 +538,26 @@ def main(argv=None) -> int:
       part = _parts.parse(args.part)
     except ValueError as e:
       ap.error(str(e))
+  if args.workers is not None and args.workers < 1:
+    ap.error(f"--workers must be >= 1, got {args.workers}")
+  if part is not None and (args.workers or 1) > 1:
+    ap.error("--workers starts the --part processes itself: give one or the other")
+  workers = 1 if part is not None else (args.workers or default_workers(args.backend))
   t0 = time.perf_counter()
-  stats = generate(args.out, embs, mix, args.per_shard, args.scale, args.backend, args.image_size,
-                   progress=not args.no_progress, tasks=tasks, part=part)
+  kw = dict(embodiments=embs, episodes=mix, per_shard=args.per_shard, scale=args.scale, backend=args.backend,
+            image_size=args.image_size, tasks=tasks)
+  if workers > 1:
+    cli = [a for a in (argv if argv is not None else sys.argv[1:])]
+    cli = _without_flag(cli, "--workers")
+    print(f"[data] {workers} generator processes (this one is part 0; the others log to {args.out}/logs/)",
+          flush=True)
+    try:
+      stats = generate_parallel(args.out, workers, cli, progress=not args.no_progress, **kw)
+    except RuntimeError as e:
+      print(f"[data] error: {e}", file=sys.stderr)
+      return 1
+  else:
+    stats = generate(args.out, progress=not args.no_progress, part=part, **kw)
   print(report(stats))
   print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; backend {stats[0]['backend'] if stats else '-'})")
   return 0

@@ -286,10 +286,56 @@ def _check_policy_matches(path: str, cfg: TrainConfig, stage: int) -> None:
 # ----------------------------------------------------------------------------- data
 
 
+#: Background generators of the default mixture, by absolute store root: ``(process, log, n_parts)``.
+_BACKGROUND: dict[str, tuple[Any, str, int]] = {}
+
+
+def start_background_data(cfg: TrainConfig) -> bool:
+  """Start making the default mixture in a background process if it is missing (True if started).
+
+  Called before the stages that do not read it (stage 0's renders and
+  training, which keep about one core busy on a CPU) so that generation runs
+  beside them: the process is part ``0/N`` of :func:`generate.default_workers`
+  parts; :func:`ensure_data` later makes the other parts in the foreground,
+  waits for it, and completes whatever is still missing. It is stopped (its
+  finished shards kept) if this process exits first.
+  """
+  root = os.path.abspath(cfg.data_root)
+  if root != os.path.abspath(DEFAULT_DATA_ROOT) or root in _BACKGROUND or jax.process_index() != 0:
+    return False
+  from ucag_jax.data import generate as gen  # noqa: PLC0415
+  if gen.is_complete(root):
+    return False
+  n = max(2, gen.default_workers())
+  proc, log = gen.start_part(root, 0, n, ["--out", root])
+  _BACKGROUND[root] = (proc, str(log), n)
+  import atexit  # noqa: PLC0415
+  atexit.register(lambda: proc.poll() is None and proc.terminate())
+  _say(f"the default mixture under {cfg.data_root} is missing: generating it in the background while the "
+       f"earlier stages run (part 0/{n}, log {log})")
+  return True
+
+
+def _join_background(root: str) -> None:
+  """Make the other parts of a background generation of ``root`` here, then wait for it."""
+  proc, log, n = _BACKGROUND.pop(os.path.abspath(root))
+  from ucag_jax.data import generate as gen  # noqa: PLC0415
+  if proc.poll() is None:
+    _say(f"joining the background generator of {root} (parts 1..{n - 1} of {n} here)")
+    gen.generate_parallel(root, n, ["--out", root], first_part=1)
+  try:
+    gen.wait_parts([(proc, log)])
+  except RuntimeError as e:  # what it left is made below
+    _say(f"the background generator failed ({e}); completing the store here")
+
+
 def ensure_data(cfg: TrainConfig) -> str:
-  """The store root; the default mixture is generated first if it is missing."""
+  """The store root; the default mixture is generated first if it is missing (joining a background
+  generator started by :func:`start_background_data`)."""
   root = cfg.data_root
   if os.path.abspath(root) == os.path.abspath(DEFAULT_DATA_ROOT):
+    if os.path.abspath(root) in _BACKGROUND:
+      _join_background(root)
     try:
       gen = importlib.import_module("ucag_jax.data.generate")
     except ImportError as e:
@@ -380,6 +426,8 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   c = cfg.resolved()
   run_dir = c.run_dir
   done = finished(c)
+  if done is None and not as_dependency and c.stage >= 1:
+    start_background_data(c)
   if fresh and os.path.isdir(run_dir) and jax.process_index() == 0:
     old = run_dir.rstrip("/") + ".prev"
     shutil.rmtree(old, ignore_errors=True)
