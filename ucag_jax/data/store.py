@@ -34,7 +34,10 @@ is the group attribute ``meta``, a JSON object with the dataclass's fields.
                              "length": 120, "fps": 20.0, "n_views": 2, "image_size": 64,
                              "has_rgb": true, "has_depth": true, "has_qpos": true,
                              "has_commands": true, "has_J": true, "has_keypoints": false,
-                             "success": true}, ...]}, ...]}
+                             "success": true, "seed": 41}, ...]}, ...]}
+
+(``seed`` is the episode's ``EpisodeMeta.seed``; an index written before it was
+recorded lacks it, and it reads as -1.)
 
 Writing is atomic: :func:`write_shard` validates each episode while it
 writes a temporary file in the same folder, renames it over the final name
@@ -54,6 +57,15 @@ malformed (a field missing, e.g. ``sha256``) or unsafe: a shard ``file`` must
 be a plain ``*.h5`` name inside the root (never ``../outside.h5``), and an
 entry lists only episodes whose ``shard`` is that file. :meth:`Dataset.read` returns
 a validated :class:`Episode`, optionally for a frame range only.
+
+A store may grow while it is read (generators writing, training reading):
+:meth:`Dataset.refresh` adds the shards completed since the dataset was
+opened. "Complete" is exactly what the writer guarantees: the index lists the
+shard (it is added there only after its file was renamed into place) and the
+file passes the same checks as at open time. A half-written shard is a
+``.<name>.<pid>.<rand>.tmp`` file, never listed, never opened; an ``*.h5`` the
+index does not list yet (renamed, index not yet rewritten) is an orphan and
+waits for the next refresh.
 """
 
 from __future__ import annotations
@@ -120,17 +132,18 @@ class EpisodeEntry:
   has_J: bool
   has_keypoints: bool
   success: bool
+  seed: int = -1  # EpisodeMeta.seed; indexes written before it was recorded read as -1 (unknown)
 
   def to_json(self) -> dict:
     return dataclasses.asdict(self)
 
   @classmethod
   def from_json(cls, d: dict) -> "EpisodeEntry":
-    names = [f.name for f in dataclasses.fields(cls)]
-    missing = [n for n in names if n not in d]
+    fields = dataclasses.fields(cls)
+    missing = [f.name for f in fields if f.name not in d and f.default is dataclasses.MISSING]
     if missing:
       raise StoreError(f"index entry {d.get('id', '?')!r} lacks {missing}")
-    return cls(**{n: d[n] for n in names})
+    return cls(**{f.name: d[f.name] for f in fields if f.name in d})
 
 
 def episode_entry(ep: schema.Episode, shard: str, key: str) -> EpisodeEntry:
@@ -142,7 +155,7 @@ def episode_entry(ep: schema.Episode, shard: str, key: str) -> EpisodeEntry:
       fps=float(m.fps), n_views=ep.n_views, image_size=int(m.image_size), has_rgb=ep.rgb is not None,
       has_depth=ep.depth_m is not None, has_qpos=ep.qpos is not None,
       has_commands=bool(np.any(ep.command_mask)), has_J=bool(ep.J_valid),
-      has_keypoints=ep.keypoints_cam is not None, success=bool(m.success))
+      has_keypoints=ep.keypoints_cam is not None, success=bool(m.success), seed=int(m.seed))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -537,9 +550,11 @@ class Dataset:
 
   def __init__(self, root: pathlib.Path, shards: dict[str, ShardInfo], report: StoreReport):
     self.root = root
-    self.shards = shards
-    self.episodes: list[EpisodeEntry] = [e for k in sorted(shards) for e in shards[k].episodes]
+    self.shards = dict(shards)
+    self.episodes: list[EpisodeEntry] = [e for k in sorted(self.shards) for e in self.shards[k].episodes]
     self.report = report
+    self._failed: dict[str, str] = {}  # shard file -> sha256 of the index entry that failed the checks
+    self._warned: set = set()  # (kind, name, detail) already warned about by refresh
 
   def __len__(self) -> int:
     return len(self.episodes)
@@ -590,6 +605,89 @@ class Dataset:
         self.report.bad_episodes.append((e.id, str(err)))
         warnings.warn(f"skipping episode {e.id}: {err}", stacklevel=2)
 
+  def refresh(self, check: str = "hash", only: Optional[Sequence[str]] = None) -> list[str]:
+    """Add the shards completed since this dataset was opened; return their names, sorted.
+
+    A shard joins when the index lists it now, this dataset does not hold it
+    yet, and it passes ``check`` (as in :func:`open_dataset`). Shards the
+    writer has not finished are never opened: a temporary file is not listed,
+    and an ``*.h5`` the index does not list yet waits (``report.orphans``). A
+    listed shard that fails the checks is named once in a warning and in
+    ``report.skipped``, and checked again only when its index entry changes
+    (e.g. rewritten with ``write_shard(..., overwrite=True)``). Shards already
+    held are never re-read; if the index now records another SHA-256 for one,
+    a warning says so once (its episodes are read as the file is now).
+
+    Args:
+      check: ``"size"``, ``"hash"`` (default) or ``"full"``.
+      only: add just these shard files, in the given set's name order (to
+        replay a recorded history); one the index does not list or that
+        fails the checks is named in ``report.skipped`` and a warning.
+
+    Returns:
+      the files added, sorted by name (so the same store state gives the same order).
+    """
+    if check not in _CHECKS:
+      raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
+    try:
+      index, bad = _read_index(self.root)
+    except StoreError as err:  # the index is rewritten atomically, so this is damage, not a race
+      self._warn_once("index", str(self.root), str(err), f"{self.root}: cannot refresh: {err}")
+      return []
+    return self._add(index, bad, check, only, quiet=True)
+
+  def _add(self, index: dict[str, ShardInfo], bad: list, check: str, only: Optional[Sequence[str]],
+           quiet: bool) -> list[str]:
+    """Check and add the shards of ``index`` not held yet (or just ``only``); see :meth:`refresh`."""
+    rep = self.report
+    rep.n_shards = len(index) + len(bad)
+    for name, reason, _ in bad:  # one bad entry never sinks the dataset: skip it, name it, read the rest
+      if only is not None and name not in only:
+        continue
+      if not quiet or (name, reason) not in set(rep.skipped):
+        rep.skipped.append((name, reason))
+        warnings.warn(f"skipping index entry {name!r} of {self.root / INDEX_FILE}: {reason}", stacklevel=3)
+    want = sorted(set(index) - set(self.shards)) if only is None else sorted(set(only) - set(self.shards))
+    added = []
+    for name in want:
+      info = index.get(name)
+      if info is None:
+        if name not in {n for n, _, _ in bad}:
+          rep.skipped.append((name, f"not listed in {INDEX_FILE}"))
+          warnings.warn(f"skipping shard {self.root / name}: not listed in {INDEX_FILE}", stacklevel=3)
+        continue
+      if quiet and self._failed.get(name) == info.sha256:
+        continue  # failed before with this very entry: not checked again until the entry changes
+      reason = _check_shard(self.root / name, info, check)
+      if reason is None:
+        self.shards[name] = info
+        self._failed.pop(name, None)
+        added.append(name)
+      else:
+        self._failed[name] = info.sha256
+        rep.skipped.append((name, reason))
+        warnings.warn(f"skipping shard {self.root / name}: {reason}", stacklevel=3)
+    for name in sorted(set(index) & set(self.shards)):
+      if index[name].sha256 != self.shards[name].sha256:
+        self._warn_once("changed", name, index[name].sha256,
+                        f"{self.root / name} was rewritten after it joined this dataset (the index records "
+                        "another SHA-256 now); its episodes are read as the file is now, so reads no longer "
+                        "reproduce earlier ones exactly")
+    listed = set(index) | {name for name, _, _ in bad}
+    orphans = sorted(p.name for p in self.root.glob("*.h5") if p.name not in listed)
+    if orphans and not quiet:
+      warnings.warn(f"{self.root}: shard files not in the index (unfinished writes?): {orphans}", stacklevel=3)
+    rep.orphans = orphans
+    if added:
+      self.episodes = [e for k in sorted(self.shards) for e in self.shards[k].episodes]
+    rep.n_episodes = sum(s.n_episodes for s in self.shards.values())
+    return added
+
+  def _warn_once(self, kind: str, name: str, detail: str, msg: str) -> None:
+    if (kind, name, detail) not in self._warned:
+      self._warned.add((kind, name, detail))
+      warnings.warn(msg, stacklevel=4)
+
   def _entry(self, entry) -> EpisodeEntry:
     if isinstance(entry, EpisodeEntry):
       info = self.shards.get(entry.shard)
@@ -606,7 +704,7 @@ class Dataset:
                    f"({len(self.episodes)} episodes; skipped shards: {self.report.skipped_names})")
 
 
-def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
+def open_dataset(root: PathLike, check: str = "hash", only: Optional[Sequence[str]] = None) -> Dataset:
   """Open a store, checking each indexed shard and skipping the ones that fail.
 
   Args:
@@ -614,10 +712,13 @@ def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
     check: ``"size"`` (file exists with the indexed size, opens, episodes match
       the index), ``"hash"`` (also the SHA-256; default), or ``"full"`` (also
       read and validate every episode).
+    only: open just these shard files (the rest of the index is neither
+      checked nor read); one that is not listed or fails is skipped and named.
 
   Returns:
     a :class:`Dataset`; skipped shards are named in a warning and in
-    ``dataset.report.skipped`` with the reason.
+    ``dataset.report.skipped`` with the reason. :meth:`Dataset.refresh` adds
+    shards completed later.
   """
   if check not in _CHECKS:
     raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
@@ -630,26 +731,12 @@ def open_dataset(root: PathLike, check: str = "hash") -> Dataset:
       raise StoreError(f"{root} has no {INDEX_FILE} but {len(h5)} shard files: rebuild the index "
                        "with ucag_jax.data.store.rebuild_index(root)")
     warnings.warn(f"{root} holds no shards yet (no {INDEX_FILE}): an empty dataset", stacklevel=2)
+  if only is not None and (isinstance(only, str) or not all(isinstance(n, str) for n in only)):
+    raise TypeError(f"only must be a sequence of shard file names, got {only!r}")
   index, bad = _read_index(root)
-  report = StoreReport(root=str(root), n_shards=len(index) + len(bad))
-  for name, reason, _ in bad:  # one bad entry never sinks the dataset: skip it, name it, read the rest
-    report.skipped.append((name, reason))
-    warnings.warn(f"skipping index entry {name!r} of {root / INDEX_FILE}: {reason}", stacklevel=2)
-  ok: dict[str, ShardInfo] = {}
-  for name in sorted(index):
-    reason = _check_shard(root / name, index[name], check)
-    if reason is None:
-      ok[name] = index[name]
-    else:
-      report.skipped.append((name, reason))
-      warnings.warn(f"skipping shard {root / name}: {reason}", stacklevel=2)
-  listed = set(index) | {name for name, _, _ in bad}
-  report.orphans = sorted(p.name for p in root.glob("*.h5") if p.name not in listed)
-  if report.orphans:
-    warnings.warn(f"{root}: shard files not in the index (unfinished writes?): {report.orphans}",
-                  stacklevel=2)
-  report.n_episodes = sum(s.n_episodes for s in ok.values())
-  return Dataset(root, ok, report)
+  ds = Dataset(root, {}, StoreReport(root=str(root)))
+  ds._add(index, bad, check, only, quiet=False)
+  return ds
 
 
 def rebuild_index(root: PathLike) -> StoreReport:
