@@ -42,6 +42,13 @@ training at step i sees exactly the batches an uninterrupted run would.
 ``Loader.device_batch(step)`` puts it on the devices with the batch axis
 sharded over all of them.
 
+A growing store (``reindex_every`` > 0): shards that generators finish while
+training runs join the mixture at the next re-index point (every
+``reindex_every`` steps; :mod:`ucag_jax.data.growing` gives the rule). The
+batch of a step is then a pure function of ``(seed, step)`` and the store
+history up to that step, which ``Loader.stats["store"]`` records (saved with
+each checkpoint) and ``Loader(..., history=)`` replays on resume.
+
 Shapes: B batch, K view slots, S image side, H horizon, T episode frames.
 """
 
@@ -51,7 +58,9 @@ import collections
 import dataclasses
 import functools
 import logging
-from typing import Callable, Iterable, Sequence
+import os
+import sys
+from typing import Callable, Iterable, Mapping, Optional, Sequence
 
 import cv2
 import jax
@@ -62,6 +71,7 @@ from ucag_jax import anchors as anchors_lib
 from ucag_jax import geometry
 from ucag_jax import layout
 from ucag_jax.data import grounding as grounding_lib
+from ucag_jax.data import growing as growing_lib
 from ucag_jax.data import schema
 from ucag_jax.data import views as views_lib
 from ucag_jax.data.views import colour_jitter  # noqa: F401  (loader.colour_jitter, as before)
@@ -93,6 +103,9 @@ class LoaderConfig:
     decision_frames, decision_prob, decision_weight: see the module docstring.
     include_failed: keep episodes whose ``meta.success`` is False.
     cache_episodes: episodes kept in memory (least recently used evicted).
+    reindex_every: re-read the store every this many steps, so shards written
+      while training runs join the mixture (:mod:`ucag_jax.data.growing`);
+      0: never (the shards present when the loader starts are all it reads).
   """
 
   batch_size: int = 32
@@ -114,10 +127,14 @@ class LoaderConfig:
   decision_weight: float = 2.0
   include_failed: bool = False
   cache_episodes: int = 4096
+  reindex_every: int = 0
 
   def __post_init__(self):
     if self.batch_size < 1 or self.n_views < 1 or self.image_size < 8 or self.horizon < 1:
       raise ValueError(f"LoaderConfig: batch_size, n_views, horizon must be >= 1 and image_size >= 8; got {self}")
+    if not isinstance(self.reindex_every, int) or isinstance(self.reindex_every, bool) or self.reindex_every < 0:
+      raise ValueError(f"LoaderConfig.reindex_every must be an int >= 0 steps (0: never re-index), got "
+                       f"{self.reindex_every!r}")
     for d, w in self.domain_weights:
       schema.domain_index(d)
       if not w >= 0:
@@ -129,7 +146,12 @@ class LoaderConfig:
 
 @dataclasses.dataclass(frozen=True)
 class IndexEntry:
-  """One usable episode: where it comes from and what it is."""
+  """One usable episode: where it comes from and what it is.
+
+  ``root``, ``shard`` and ``sha256`` name the store shard it is read from
+  (empty for in-memory episodes); ``seed`` is its ``EpisodeMeta.seed`` (-1:
+  unknown). They go into :attr:`Loader.stats` (what a checkpoint has seen).
+  """
 
   name: str
   domain: str
@@ -137,6 +159,10 @@ class IndexEntry:
   task: str
   length: int
   read: Callable[[], schema.Episode] = dataclasses.field(repr=False, compare=False)
+  root: str = ""
+  shard: str = ""
+  sha256: str = ""
+  seed: int = -1
 
 
 @dataclasses.dataclass
@@ -211,23 +237,43 @@ def index_store(roots: str | Sequence[str], cfg: LoaderConfig) -> EpisodeIndex:
   checked from the index's metadata (length, success), and read lazily.
   """
   from ucag_jax.data import store
-  roots = [roots] if isinstance(roots, str) else list(roots)
   index = EpisodeIndex([], collections.Counter(), {})
-  for root in roots:
+  for root in _roots(roots):
     ds = store.open_dataset(root)
-    for name, reason in ds.skipped:
-      index.exclude(f"unreadable ({reason})" if reason else "unreadable", name)
-    for entry in ds.episodes:
-      name = f"{root}:{entry.shard}/{entry.id}"
-      if entry.length < cfg.min_length:
-        index.exclude("too_short", name)
-        continue
-      if not (entry.success or cfg.include_failed):
-        index.exclude("failed", name)
-        continue
-      index.entries.append(IndexEntry(name, entry.domain, entry.embodiment, entry.task, entry.length,
-                                      read=functools.partial(ds.read, entry)))
+    _exclude_skipped(index, ds.skipped)
+    for shard in sorted(ds.shards):
+      _index_shard(index, ds, str(root), shard, cfg)
   return index
+
+
+def _roots(roots) -> list[str]:
+  if isinstance(roots, (str, os.PathLike)):
+    return [os.fspath(roots)]
+  out = [os.fspath(r) for r in roots]
+  if not out:
+    raise ValueError("no store roots given")
+  return out
+
+
+def _exclude_skipped(index: EpisodeIndex, skipped: Iterable[tuple[str, str]]) -> None:
+  for name, reason in skipped:
+    index.exclude(f"unreadable ({reason})" if reason else "unreadable", name)
+
+
+def _index_shard(index: EpisodeIndex, ds, root: str, shard: str, cfg: LoaderConfig) -> None:
+  """Append the usable episodes of ``ds``'s shard ``shard`` (in key order); count the rest."""
+  info = ds.shards[shard]
+  for entry in info.episodes:
+    name = f"{root}:{entry.shard}/{entry.id}"
+    if entry.length < cfg.min_length:
+      index.exclude("too_short", name)
+      continue
+    if not (entry.success or cfg.include_failed):
+      index.exclude("failed", name)
+      continue
+    index.entries.append(IndexEntry(name, entry.domain, entry.embodiment, entry.task, entry.length,
+                                    read=functools.partial(ds.read, entry), root=root, shard=shard,
+                                    sha256=info.sha256, seed=int(entry.seed)))
 
 
 # ---- stages 2-4: one sample -------------------------------------------------------------------
@@ -278,6 +324,16 @@ def _motion_windows(p0_BxWx2x3, p1_BxWx2x3, R_BxWx2x3x3, grip_BxWx2, T_BxWx4x4, 
                        arm_valid_Bx2, camera_moves_B)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Mixture:
+  """How one prefix of the index is sampled: domains present, their weights, members and frame weights."""
+
+  domains: list[str]
+  domain_p: np.ndarray  # (D,) float64
+  members: dict[str, np.ndarray]  # domain -> index entry positions
+  member_p: dict[str, np.ndarray]  # domain -> (len(members),) float64, proportional to episode length
+
+
 class Loader:
   """Fixed-shape batches from an :class:`EpisodeIndex`.
 
@@ -285,36 +341,119 @@ class Loader:
     index: from :func:`index_store` / :func:`index_episodes`, or a store root
       (or list of roots) to index.
     cfg: :class:`LoaderConfig`.
-    seed: the batch for ``step`` depends only on ``(seed, step)``.
+    seed: the batch for ``step`` depends only on ``(seed, step)`` (and, with
+      ``cfg.reindex_every``, the store history up to ``step``).
+    history: with ``cfg.reindex_every`` > 0, a store history to replay
+      (``stats["store"]`` of the checkpoint a run resumes from); None: the
+      shards in the stores now join at step 0.
+    live: with ``cfg.reindex_every`` > 0, read the stores at re-index points
+      (False: shards join only through :meth:`sync`; for worker processes).
   """
 
-  def __init__(self, index: EpisodeIndex | str | Sequence[str], cfg: LoaderConfig | None = None, seed: int = 0):
+  def __init__(self, index: EpisodeIndex | str | Sequence[str], cfg: LoaderConfig | None = None, seed: int = 0, *,
+               history: Optional[Mapping] = None, live: bool = True):
     self.cfg = cfg or LoaderConfig()
-    if not isinstance(index, EpisodeIndex):
+    self.seed = int(seed)
+    self.growing: Optional[growing_lib.GrowingStore] = None
+    self._ends: list[int] = []  # entries in the mixture after each join of self.growing
+    self._skipped_seen: list[int] = []  # skipped shards of each growing root already counted in the index
+    if isinstance(index, EpisodeIndex):
+      if self.cfg.reindex_every or history is not None:
+        raise ValueError("re-indexing (LoaderConfig.reindex_every, history=) needs store roots, not an "
+                         "EpisodeIndex of in-memory episodes; pass the roots, or reindex_every=0")
+    elif self.cfg.reindex_every:
+      self.growing = growing_lib.GrowingStore(_roots(index), self.cfg.reindex_every, history=history, live=live)
+      index = EpisodeIndex([], collections.Counter(), {})
+      self._skipped_seen = [0] * len(self.growing.datasets)
+      self.index = index
+      for join in self.growing.joins:
+        self._take(join)
+    else:
+      if history is not None:
+        raise ValueError("history= replays a growing store's joins; it needs LoaderConfig.reindex_every > 0")
       index = index_store(index, self.cfg)
     self.index = index
-    self.seed = int(seed)
-    if not index.entries:
-      raise ValueError("the loader has no usable episodes:\n" + index.summary()
-                       + "\nGenerate data first (`make data`) or point it at a store root.")
-    by_dom: dict[str, list[int]] = collections.defaultdict(list)
-    for i, e in enumerate(index.entries):
-      by_dom[e.domain].append(i)
-    weights = dict(self.cfg.domain_weights) if self.cfg.domain_weights else {d: 1.0 for d in by_dom}
-    self.domains = [d for d in schema.DOMAINS if d in by_dom and weights.get(d, 0.0) > 0]
-    if not self.domains:
-      raise ValueError(f"domain_weights {self.cfg.domain_weights} give zero weight to every domain present "
-                       f"({sorted(by_dom)})")
-    w = np.array([weights[d] for d in self.domains], np.float64)
-    self.domain_p = w / w.sum()
-    self._members = {d: np.array(by_dom[d]) for d in self.domains}
-    self._member_p = {}
-    for d in self.domains:
-      lengths = np.array([index.entries[i].length for i in by_dom[d]], np.float64)
-      self._member_p[d] = lengths / lengths.sum()
+    if not index.entries or (self._ends and self._ends[0] == 0):
+      raise ValueError("the loader has no usable episodes" + (" at step 0" if index.entries else "") + ":\n"
+                       + index.summary() + "\nGenerate data first (`make data`) or point it at a store root.")
+    self._mixtures: dict[int, _Mixture] = {}
+    self._mixture(self._ends[0] if self._ends else len(index.entries))  # checks the weights
     self._cache: collections.OrderedDict[int, schema.Episode] = collections.OrderedDict()
     self.read_failures = collections.Counter()  # exception type -> episodes excluded for it
     self.bad_episodes: set[int] = set()  # index entries that failed to read (see _readable)
+
+  # ---- the mixture ------------------------------------------------------------------------------
+  def _mixture(self, n: int) -> _Mixture:
+    """The sampling of the first ``n`` index entries (cached: one per join)."""
+    mix = self._mixtures.get(n)
+    if mix is not None:
+      return mix
+    by_dom: dict[str, list[int]] = collections.defaultdict(list)
+    for i, e in enumerate(self.index.entries[:n]):
+      by_dom[e.domain].append(i)
+    weights = dict(self.cfg.domain_weights) if self.cfg.domain_weights else {d: 1.0 for d in by_dom}
+    domains = [d for d in schema.DOMAINS if d in by_dom and weights.get(d, 0.0) > 0]
+    if not domains:
+      raise ValueError(f"domain_weights {self.cfg.domain_weights} give zero weight to every domain present "
+                       f"({sorted(by_dom)})")
+    w = np.array([weights[d] for d in domains], np.float64)
+    member_p = {}
+    for d in domains:
+      lengths = np.array([self.index.entries[i].length for i in by_dom[d]], np.float64)
+      member_p[d] = lengths / lengths.sum()
+    mix = _Mixture(domains, w / w.sum(), {d: np.array(by_dom[d]) for d in domains}, member_p)
+    self._mixtures[n] = mix
+    return mix
+
+  def _mixture_at(self, step: int) -> _Mixture:
+    """The mixture of ``step``; with a growing store, first decides the re-index points up to it."""
+    if self.growing is None:
+      return self._mixture(len(self.index.entries))
+    join = self.growing.advance(step)
+    if join is not None:
+      self._take(join)
+      self._say_join(join)
+    self._count_skipped()  # shards a re-index point found but could not take
+    return self._mixture(self._ends[self.growing.epoch(step)])
+
+  def _take(self, join: growing_lib.Join) -> None:
+    """Append the usable episodes of ``join``'s shards to the index (root by root, in name order)."""
+    self._count_skipped()
+    for i, names in enumerate(join.shards):
+      ds, root = self.growing.datasets[i], self.growing.roots[i]
+      for name in names:
+        _index_shard(self.index, ds, root, name, self.cfg)
+    self._ends.append(len(self.index.entries))
+
+  def _count_skipped(self) -> None:
+    """Count the growing stores' newly skipped shards in the index's exclusions."""
+    for i, ds in enumerate(self.growing.datasets):
+      _exclude_skipped(self.index, ds.skipped[self._skipped_seen[i]:])
+      self._skipped_seen[i] = len(ds.skipped)
+
+  def _say_join(self, join: growing_lib.Join) -> None:
+    """The log line of a join: what joined at which step, and the mixture's size after it."""
+    new = self.index.entries[self._ends[-2]:self._ends[-1]]
+    by_dom = collections.Counter(e.domain for e in new)
+    n_shards = sum(len(ds.shards) for ds in self.growing.datasets)
+    msg = (f"[data] step {join.step}: {join.n_shards} new shard(s) joined the mixture, +{len(new)} episodes "
+           f"(+{sum(e.length for e in new)} frames"
+           + "".join(f"; {d} +{by_dom[d]}" for d in schema.DOMAINS if by_dom[d])
+           + f"); now {n_shards} shards, {self._ends[-1]} episodes")
+    log.info(msg)
+    print(msg, file=sys.stderr, flush=True)
+
+  def sync(self, history: Mapping) -> None:
+    """Apply the joins of a later copy of this loader's store history (a worker following its parent)."""
+    if self.growing is None:
+      raise ValueError("sync() needs a growing store (LoaderConfig.reindex_every > 0)")
+    for join in self.growing.sync(history):
+      self._take(join)
+
+  def advance(self, step: int) -> None:
+    """Decide the re-index points up to ``step`` now (what :meth:`batch` does first; no batch is made)."""
+    if self.growing is not None:
+      self._mixture_at(step)
 
   # ---- info ------------------------------------------------------------------------------------
   @property
@@ -322,16 +461,52 @@ class Loader:
     return len(self.index.entries)
 
   @property
+  def domains(self) -> list[str]:
+    """The domains the latest mixture samples."""
+    return self._mixture(len(self.index.entries)).domains
+
+  @property
+  def domain_p(self) -> np.ndarray:
+    """``(len(domains),)`` their probabilities."""
+    return self._mixture(len(self.index.entries)).domain_p
+
+  @property
+  def history(self) -> Optional[dict]:
+    """The store history (:attr:`ucag_jax.data.growing.GrowingStore.history`); None without re-indexing."""
+    return None if self.growing is None else self.growing.history
+
+  @property
   def stats(self) -> dict:
-    """JSON-able data statistics (saved with checkpoints)."""
+    """JSON-able data statistics (saved with checkpoints).
+
+    ``shards``: ``[[root, file, sha256[:16], usable episodes], ...]`` of the
+    store shards in the mixture; ``seeds``: ``{"embodiment:task": [[first,
+    last], ...]}``, the seed range of each shard's episodes (seeds -1 left
+    out); ``store``: the store history, with ``reindex_every`` > 0.
+    """
     frames = collections.Counter()
     eps = collections.Counter()
+    shards: dict[tuple[str, str], list] = {}
+    seeds: dict[tuple[str, str, str], list[int]] = {}
     for e in self.index.entries:
       frames[e.domain] += e.length
       eps[e.domain] += 1
-    return {"episodes": dict(eps), "frames": dict(frames), "excluded": dict(self.index.excluded),
-            "domain_p": dict(zip(self.domains, map(float, self.domain_p))), "seed": self.seed,
-            "config": dataclasses.asdict(self.cfg)}
+      if e.shard:
+        rec = shards.setdefault((e.root, e.shard), [e.root, e.shard, e.sha256[:16], 0])
+        rec[3] += 1
+        if e.seed >= 0:
+          lo_hi = seeds.setdefault((f"{e.embodiment}:{e.task}", e.root, e.shard), [e.seed, e.seed])
+          lo_hi[0], lo_hi[1] = min(lo_hi[0], e.seed), max(lo_hi[1], e.seed)
+    by_task: dict[str, list] = {}
+    for (task, _, _), r in sorted(seeds.items()):
+      by_task.setdefault(task, []).append(r)
+    out = {"episodes": dict(eps), "frames": dict(frames), "excluded": dict(self.index.excluded),
+           "domain_p": dict(zip(self.domains, map(float, self.domain_p))), "seed": self.seed,
+           "config": dataclasses.asdict(self.cfg), "shards": list(shards.values()),
+           "seeds": {k: sorted(v) for k, v in sorted(by_task.items())}}
+    if self.growing is not None:
+      out["store"] = self.growing.history
+    return out
 
   def episode(self, i: int) -> schema.Episode:
     """Episode ``i`` of the index (cached)."""
@@ -346,12 +521,15 @@ class Loader:
 
   # ---- sampling ---------------------------------------------------------------------------------
   def draw(self, rng: np.random.Generator, n: int) -> list[tuple[int, int]]:
-    """``n`` (episode index, frame t) pairs drawn by the mixture."""
+    """``n`` (episode index, frame t) pairs drawn by the mixture (the latest one, for a growing store)."""
+    return self._draw(self._mixture(len(self.index.entries)), rng, n)
+
+  def _draw(self, mix: _Mixture, rng: np.random.Generator, n: int) -> list[tuple[int, int]]:
     out = []
-    doms = rng.choice(len(self.domains), size=n, p=self.domain_p)
+    doms = rng.choice(len(mix.domains), size=n, p=mix.domain_p)
     for di in doms:
-      d = self.domains[di]
-      i = int(rng.choice(self._members[d], p=self._member_p[d]))
+      d = mix.domains[di]
+      i = int(rng.choice(mix.members[d], p=mix.member_p[d]))
       T = self.index.entries[i].length
       if self.cfg.decision_prob > 0 and rng.uniform() < self.cfg.decision_prob:
         t = int(rng.integers(0, max(1, min(T, self.cfg.decision_frames))))
@@ -361,12 +539,15 @@ class Loader:
     return out
 
   def batch(self, step: int) -> schema.Batch:
-    """The batch for training step ``step`` (numpy, deterministic by ``(seed, step)``)."""
-    rng = np.random.default_rng([self.seed, int(step)])
-    picks = self.draw(rng, self.cfg.batch_size)
-    return self.make_batch([self._readable(i, t, step, b) for b, (i, t) in enumerate(picks)], rng)
+    """The batch for training step ``step`` (numpy, deterministic by ``(seed, step)``; with a growing
+    store also by the store history up to ``step``)."""
+    step = int(step)
+    mix = self._mixture_at(step)
+    rng = np.random.default_rng([self.seed, step])
+    picks = self._draw(mix, rng, self.cfg.batch_size)
+    return self.make_batch([self._readable(mix, i, t, step, b) for b, (i, t) in enumerate(picks)], rng)
 
-  def _readable(self, i: int, t: int, step: int, b: int) -> tuple[schema.Episode, int]:
+  def _readable(self, mix: _Mixture, i: int, t: int, step: int, b: int) -> tuple[schema.Episode, int]:
     """Episode ``i`` at ``t``; if it cannot be read, it is excluded and sample ``b`` is redrawn.
 
     The redraws come from their own generator of ``(seed, step, b, attempt)``
@@ -377,24 +558,24 @@ class Loader:
     from ucag_jax.data import store  # noqa: PLC0415
     for attempt in range(1000):
       if attempt:
-        (i, t), = self.draw(np.random.default_rng([self.seed, int(step), b, attempt]), 1)
+        (i, t), = self._draw(mix, np.random.default_rng([self.seed, int(step), b, attempt]), 1)
       if i in self.bad_episodes:
         continue
       try:
         return self.episode(i), t
       except (store.StoreError, schema.EpisodeError, OSError) as err:
-        self._exclude(i, err)
+        self._exclude(i, err, mix)
     raise RuntimeError(f"no readable episode in 1000 draws for sample {b} of step {step}:\n"
                        + self.index.summary())
 
-  def _exclude(self, i: int, err: Exception) -> None:
+  def _exclude(self, i: int, err: Exception, mix: _Mixture) -> None:
     """Leave episode ``i`` out of training from now on: counted, named and logged."""
     name = self.index.entries[i].name
     self.bad_episodes.add(i)
     self.index.exclude("invalid_content", name)
     self.read_failures[type(err).__name__] += 1
     log.warning("excluding episode %s from training (%d excluded so far): %s", name, len(self.bad_episodes), err)
-    if all(j in self.bad_episodes for d in self.domains for j in self._members[d]):
+    if all(j in self.bad_episodes for d in mix.domains for j in mix.members[d]):
       raise ValueError("every episode the loader samples failed to read:\n" + self.index.summary())
 
   def device_batch(self, step: int, sharding: jax.sharding.Sharding | None = None) -> schema.Batch:

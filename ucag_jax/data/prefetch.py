@@ -9,6 +9,11 @@ own ``Loader`` over the same store with the same config and seed. Since
 their order are exactly those of the single-process loader: training with or
 without workers gives the same run, and resume stays exact.
 
+A growing store (``reindex_every`` > 0): only the parent's loader reads the
+stores at re-index points (before it schedules a step); each step goes to a
+worker with the parent's store history, which the worker replays first, so
+every worker samples the same mixture the parent decided for that step.
+
 Workers are started with ``spawn`` (never ``fork``: the parent holds JAX's
 runtime threads) and pinned to JAX's CPU platform, so they take no GPU memory.
 
@@ -32,19 +37,22 @@ from ucag_jax.data import schema
 _WORKER_LOADER: loader_lib.Loader | None = None
 
 
-def _init_worker(root, cfg: loader_lib.LoaderConfig, seed: int) -> None:
-  """Process initialiser: JAX on the CPU only, then this worker's own loader."""
+def _init_worker(root, cfg: loader_lib.LoaderConfig, seed: int, history) -> None:
+  """Process initialiser: JAX on the CPU only, then this worker's own loader (following the parent's
+  store history, never reading the stores at re-index points itself)."""
   global _WORKER_LOADER
   os.environ["JAX_PLATFORMS"] = "cpu"
   os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
   import jax  # noqa: PLC0415
 
   jax.config.update("jax_platforms", "cpu")
-  _WORKER_LOADER = loader_lib.Loader(root, cfg, seed=seed)
+  _WORKER_LOADER = loader_lib.Loader(root, cfg, seed=seed, history=history, live=False)
 
 
-def _batch_in_worker(step: int) -> schema.Batch:
+def _batch_in_worker(step: int, history) -> schema.Batch:
   assert _WORKER_LOADER is not None, "worker not initialised"
+  if history is not None:
+    _WORKER_LOADER.sync(history)
   return _WORKER_LOADER.batch(step)
 
 
@@ -57,6 +65,7 @@ class ParallelLoader:
     seed: as for ``Loader``.
     workers: processes (>= 1).
     ahead: steps kept in flight (default ``2 * workers``).
+    history: a store history to replay (``Loader(..., history=)``).
 
   Attributes:
     local: an in-process ``Loader`` over the same data (index, statistics,
@@ -65,15 +74,15 @@ class ParallelLoader:
   """
 
   def __init__(self, root: str | Sequence[str], cfg: loader_lib.LoaderConfig | None = None, seed: int = 0,
-               workers: int = 4, ahead: int | None = None):
+               workers: int = 4, ahead: int | None = None, *, history=None):
     if workers < 1:
       raise ValueError(f"ParallelLoader needs workers >= 1, got {workers} (use Loader for none)")
-    self.local = loader_lib.Loader(root, cfg, seed=seed)  # validates the data before any worker starts
+    self.local = loader_lib.Loader(root, cfg, seed=seed, history=history)  # validates the data first
     self.cfg, self.seed, self.workers = self.local.cfg, self.local.seed, int(workers)
     self.ahead = int(ahead) if ahead is not None else 2 * self.workers
     self._pool = concurrent.futures.ProcessPoolExecutor(
         max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-        initializer=_init_worker, initargs=(root, self.cfg, self.seed))
+        initializer=_init_worker, initargs=(root, self.cfg, self.seed, self.local.history))
     self._futures: dict[int, concurrent.futures.Future] = {}
     self._next = None  # the step expected next (sequential access is prefetched)
 
@@ -90,6 +99,10 @@ class ParallelLoader:
   def stats(self) -> dict:
     return {**self.local.stats, "workers": self.workers}
 
+  @property
+  def history(self):
+    return self.local.history
+
   def batch(self, step: int) -> schema.Batch:
     """The batch of ``step`` (identical to ``Loader.batch(step)``); schedules the next ``ahead`` steps."""
     step = int(step)
@@ -99,7 +112,8 @@ class ParallelLoader:
       self._futures.clear()
     for s in range(step, step + self.ahead):
       if s not in self._futures:
-        self._futures[s] = self._pool.submit(_batch_in_worker, s)
+        self.local.advance(s)  # a growing store: the parent decides the step's mixture, the worker follows
+        self._futures[s] = self._pool.submit(_batch_in_worker, s, self.local.history)
     self._next = step + 1
     try:
       return self._futures.pop(step).result()
