@@ -35,6 +35,31 @@ original dtype (float32).
 
 Shipping: :func:`export_params` writes params only, in bfloat16 (half the
 bytes; the reference checkpoint of the evaluation issue must stay < 16 MB).
+
+Training that accumulates across runs: every checkpoint the loop writes
+records, in ``extra["cumulative"]``, what its parameters have seen over
+every run they came through (a stage started from the previous stage's
+checkpoint, or any run started ``init_from=`` a checkpoint): the record of
+the checkpoint it started from (``extra["parent_cumulative"]``) plus this
+run's (:func:`accumulate`). Fields:
+
+* ``updates``: training steps, summed over the runs; ``samples``: steps ×
+  batch size; ``renders``: reset-only grounding renders of stage-0 runs.
+* ``episodes``: distinct demonstrations: the usable episodes of every store
+  shard seen, each shard counted once (by its SHA-256), plus episodes of
+  in-memory data. A run on new shards adds them; a run on the same shards
+  again adds updates but no demonstrations.
+* ``shards``: ``[[root, file, sha256[:16], episodes], ...]``, every shard seen.
+* ``seeds``: ``{"embodiment:task": [[first, last], ...]}``, the seed ranges
+  of those shards' episodes, merged where they overlap (every seed seen lies
+  in one; failed attempts are not stored, so not every seed in a range was).
+* ``runs``: one record per run, oldest first (name, run_dir, the checkpoint
+  it started from, updates, batch size, episodes and new episodes, data roots).
+* ``complete``: False when an ancestor predates these records (its own run
+  is then counted from its step and data statistics, its ancestors not).
+
+:func:`cumulative` reads it from any checkpoint (deriving it for older
+files); :func:`export_params` keeps it in the shipped file.
 """
 
 from __future__ import annotations
@@ -336,17 +361,19 @@ def prune(ckpt_dir: str, keep: int) -> list[str]:
 
 
 def export_params(path: str, params: Any, *, step: int = 0, config: Any = None,
-                  data_stats: Optional[Mapping] = None, dtype: Any = jnp.bfloat16) -> str:
+                  data_stats: Optional[Mapping] = None, dtype: Any = jnp.bfloat16,
+                  extra: Optional[Mapping] = None) -> str:
   """Write a params-only checkpoint for shipping (bfloat16 by default) to ``path`` (``*.npz``).
 
   :func:`restore` reads it back (as float32 by default). The file does not
   count as a training checkpoint (:func:`latest` ignores names other than
-  ``step_*.npz``).
+  ``step_*.npz``). ``extra`` (e.g. ``{"cumulative": ...}``) is stored with
+  ``"exported": True``.
   """
   if not path.endswith(".npz"):
     raise ValueError(f"export path must end in .npz, got {path!r}")
   arrays = _encode(params, None, None, step=step, config=config, data_stats=data_stats,
-                   extra={"exported": True}, params_dtype=dtype)
+                   extra={**dict(extra or {}), "exported": True}, params_dtype=dtype)
   if jax.process_index() == 0:
     _write_atomic(path, arrays)
   return path
@@ -552,3 +579,110 @@ def restore(path: str, target_like: Any = None, *, hint: str = "") -> Checkpoint
                     opt_state=out["opt_state"], key=out["key"], config=meta.get("config", {}),
                     data_stats=meta.get("data_stats", {}), extra=meta.get("extra", {}),
                     params_only=bool(meta["params_only"]))
+
+
+# ----------------------------------------------------------------------------- cumulative records
+
+_TOTALS = ("updates", "samples", "renders", "episodes")
+
+
+def _merge_ranges(ranges) -> list[list[int]]:
+  """``[[first, last], ...]`` sorted, overlapping or adjacent ranges merged."""
+  out: list[list[int]] = []
+  for lo, hi in sorted((int(a), int(b)) for a, b in ranges):
+    if out and lo <= out[-1][1] + 1:
+      out[-1][1] = max(out[-1][1], hi)
+    else:
+      out.append([lo, hi])
+  return out
+
+
+def _sum_episodes(data_stats: Mapping) -> int:
+  eps = (data_stats or {}).get("episodes", {})
+  return int(sum(eps.values())) if isinstance(eps, Mapping) else int(eps or 0)
+
+
+def run_record(*, name: str, run_dir: str, updates: int, batch_size: int, data_stats: Optional[Mapping],
+               parent: Optional[Mapping] = None) -> dict:
+  """This run's part of a cumulative record, from the loader's statistics (``Loader.stats``).
+
+  ``data_stats["shards"]`` (``[[root, file, sha16, episodes], ...]``) and
+  ``["seeds"]`` give the demonstrations and seeds; a stage-0 loader's
+  ``["grounding"]`` gives renders; an in-memory loader's ``["episodes"]``
+  counts episodes without shards.
+  """
+  ds = dict(data_stats or {})
+  shards = [list(r) for r in ds.get("shards", [])]
+  in_shards = sum(int(r[3]) for r in shards)
+  grounding = ds.get("grounding", {})
+  renders = sum(int(v.get("samples", 0)) for v in grounding.values()) if isinstance(grounding, Mapping) else 0
+  roots = sorted({r[0] for r in shards})
+  if "store" in ds:
+    roots = sorted(set(roots) | set(ds["store"].get("roots", [])))
+  return {"name": name, "run_dir": run_dir, "from": (parent or {}).get("checkpoint"),
+          "updates": int(updates), "batch_size": int(batch_size), "samples": int(updates) * int(batch_size),
+          "renders": renders, "episodes": in_shards + max(0, _sum_episodes(ds) - in_shards),
+          "unsharded_episodes": max(0, _sum_episodes(ds) - in_shards), "shards": shards,
+          "seeds": ds.get("seeds", {}), "data": roots,
+          "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def accumulate(parent: Optional[Mapping], run: Mapping) -> dict:
+  """The cumulative record after ``run`` (:func:`run_record`) on top of ``parent`` (None: a fresh init).
+
+  Updates, samples and renders add; episodes add this run's demonstrations
+  from shards the parent has not seen (by SHA-256) plus its in-memory ones;
+  shards and seed ranges are unions; ``runs`` gets this run's record
+  (without its shard list: the union is at the top).
+  """
+  p = dict(parent or {})
+  seen = {str(r[2]) for r in p.get("shards", [])}
+  new_shards = [r for r in run.get("shards", []) if str(r[2]) not in seen]
+  new_eps = sum(int(r[3]) for r in new_shards) + int(run.get("unsharded_episodes", 0))
+  seeds = {k: list(v) for k, v in p.get("seeds", {}).items()}
+  for k, v in run.get("seeds", {}).items():
+    seeds[k] = seeds.get(k, []) + list(v)
+  rec = {k: v for k, v in run.items() if k not in ("shards", "seeds", "unsharded_episodes")}
+  rec["new_episodes"] = new_eps
+  return {"updates": int(p.get("updates", 0)) + int(run["updates"]),
+          "samples": int(p.get("samples", 0)) + int(run["samples"]),
+          "renders": int(p.get("renders", 0)) + int(run.get("renders", 0)),
+          "episodes": int(p.get("episodes", 0)) + new_eps,
+          "shards": [list(r) for r in p.get("shards", [])] + [list(r) for r in new_shards],
+          "seeds": {k: _merge_ranges(v) for k, v in sorted(seeds.items())},
+          "runs": [dict(r) for r in p.get("runs", [])] + [rec],
+          "complete": bool(p.get("complete", True))}
+
+
+def cumulative(src: Any) -> dict:
+  """The cumulative record of a checkpoint: a path (file, or a run directory's newest), a
+  :class:`Checkpoint`, or :func:`read_meta`'s dict; ``"checkpoint"`` says which file.
+
+  A checkpoint written before these records existed gets one derived from
+  its own run (updates = its step, episodes from its data statistics, no
+  shards or seeds) with ``complete`` False.
+  """
+  if isinstance(src, Checkpoint):
+    path, step, extra, data_stats = src.path, src.step, src.extra, src.data_stats
+  elif isinstance(src, Mapping):
+    path, step = src.get("path"), int(src.get("step", 0))
+    extra, data_stats = src.get("extra", {}) or {}, src.get("data_stats", {}) or {}
+  elif isinstance(src, (str, os.PathLike)):
+    path = require_latest(os.fspath(src)) if os.path.isdir(src) else os.fspath(src)
+    meta = read_meta(path)
+    step, extra, data_stats = int(meta["step"]), meta.get("extra", {}) or {}, meta.get("data_stats", {}) or {}
+  else:
+    raise TypeError(f"cumulative() takes a checkpoint path, a Checkpoint or read_meta()'s dict, got "
+                    f"{type(src).__name__}")
+  rec = extra.get("cumulative")
+  if isinstance(rec, Mapping) and all(k in rec for k in _TOTALS + ("runs",)):
+    return {**json.loads(json.dumps(rec)), "checkpoint": path}
+  batch = int(((data_stats or {}).get("config") or {}).get("batch_size", 0) or 0)
+  run = run_record(name=str(extra.get("name", "?")), run_dir=os.path.dirname(path or ""), updates=step,
+                   batch_size=batch, data_stats=data_stats)
+  run["derived"] = "from a checkpoint that predates cumulative records: its own run only"
+  run["time"] = None
+  out = accumulate(None, run)
+  out["complete"] = False
+  out["checkpoint"] = path
+  return out

@@ -2,7 +2,9 @@
 
 Reads the newest ``step_*.npz`` of a run directory (or the file given), and
 writes its params only, in bfloat16 by default (:func:`checkpoint.export_params`),
-with the run's config and data statistics, so that
+with the run's config and data statistics and the cumulative record of what the
+params have seen across runs (``extra["cumulative"]``: updates, demonstrations,
+store shards, seed ranges; :func:`checkpoint.cumulative`), so that
 ``ucag_jax.eval.policies.load_checkpoint(OUT)`` restores a ready policy. Prints
 the file's size; refuses to overwrite the source.
 
@@ -38,8 +40,9 @@ def export(src: str, out: str, dtype: str = "bfloat16", eval_mode: str = "", why
   config["exported_from"] = path
   if eval_mode:
     config["eval_mode"] = {"mode": eval_mode, "why": why}
+  total = {k: v for k, v in ckpt_lib.cumulative(ck).items() if k != "checkpoint"}
   return ckpt_lib.export_params(out, ck.params, step=ck.step, config=config, data_stats=ck.data_stats,
-                                dtype=jnp.dtype(dtype))
+                                dtype=jnp.dtype(dtype), extra={"cumulative": total})
 
 
 def main(argv=None) -> int:
@@ -57,7 +60,10 @@ def main(argv=None) -> int:
   except (FileNotFoundError, ValueError, ckpt_lib.CheckpointError) as e:
     print(f"[export] error: {e}", file=sys.stderr)
     return 1
-  print(f"{out}: {os.path.getsize(out) / 1e6:.1f} MB ({a.dtype})")
+  total = ckpt_lib.cumulative(out)
+  print(f"{out}: {os.path.getsize(out) / 1e6:.1f} MB ({a.dtype}); its params have seen {total['updates']} "
+        f"updates, {total['episodes']} demonstrations, {len(total['shards'])} store shards over "
+        f"{len(total['runs'])} run(s)" + ("" if total["complete"] else " (earlier runs unrecorded)"))
   return 0
 
 

@@ -21,7 +21,10 @@ window means of the metrics), TensorBoard events under ``<run_dir>/tb``
 (tensorboardX, which brax installs; skipped with a message if missing),
 checkpoints ``<run_dir>/step_*.npz`` every ``ckpt_every`` steps and at the
 end (atomic, last ``keep``), and shows a tqdm progress bar with ETA. Only
-process 0 writes.
+process 0 writes. Each checkpoint holds the loader's statistics as they are
+when it is written (a growing store's history with them, so a resumed loader
+replays it) and the cumulative record of what its parameters have seen across
+runs (``extra["cumulative"]``, :func:`checkpoint.accumulate`).
 """
 
 from __future__ import annotations
@@ -366,7 +369,8 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
         cfg: FitConfig, *, key: jax.Array, trainable: Any = None,
         lr_schedules: Optional[Mapping[str, optax.Schedule]] = None,
         mesh: Optional[jax.sharding.Mesh] = None, config: Any = None,
-        eval_fn: Optional[Callable[[Any], Mapping[str, float]]] = None) -> FitResult:
+        eval_fn: Optional[Callable[[Any], Mapping[str, float]]] = None,
+        lineage: Optional[Mapping] = None) -> FitResult:
   """Train ``params`` on ``loader.batch(step)`` until step ``cfg.steps``; resume if a checkpoint exists.
 
   With ``eval_fn`` (``params -> {name: float}``, e.g. held-out metrics) and
@@ -378,13 +382,17 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
     params: initial parameters (ignored when resuming: the checkpoint's are used).
     optimizer: the optax transformation.
     loader: an object with ``batch(step) -> Batch`` (pure in ``step``) and,
-      optionally, ``stats`` (saved with each checkpoint).
+      optionally, ``stats`` (read at each save and saved with the checkpoint).
     cfg: :class:`FitConfig`.
     key: the run's base PRNG key (raw ``(2,)`` uint32).
     trainable: see :func:`make_train_step`.
     lr_schedules: ``{group: schedule}`` to log.
     mesh: data-parallel mesh; default :func:`sharding.make_mesh` over all devices.
     config: JSON-able run config saved with checkpoints.
+    lineage: the cumulative record (:func:`checkpoint.cumulative`) of the
+      checkpoint whose params start this run (None: a fresh init); each
+      checkpoint records it plus this run. A resumed run keeps the one its
+      checkpoint recorded.
 
   Returns:
     A :class:`FitResult`.
@@ -405,21 +413,29 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
     state = TrainState(params=ck.params, opt_state=ck.opt_state, step=jnp.asarray(ck.step, jnp.int32),
                        key=jnp.asarray(ck.key))
     skipped_total = int(ck.extra.get("skipped_total", 0))
+    if "parent_cumulative" in ck.extra:
+      lineage = ck.extra["parent_cumulative"]
     last_ckpt = ck.path
     print(f"[train] {cfg.name}: resuming from {ck.path} (step {ck.step})", file=sys.stderr)
   state = shard_lib.replicate(state, mesh)
   start = int(shard_lib.to_host(state.step))
-  stats = getattr(loader, "stats", None)
   if start >= cfg.steps:
     print(f"[train] {cfg.name}: already at step {start} >= {cfg.steps}; nothing to do", file=sys.stderr)
     return FitResult(state, {"step": []}, last_ckpt, run_dir, skipped_total)
 
   step_fn = make_train_step(loss_fn, optimizer, trainable=trainable, lr_schedules=lr_schedules, mesh=mesh)
 
+  batch_size = 0  # of this run's batches (fixed-shape): the cumulative record's samples
+
   def save(st: TrainState) -> str:
-    return ckpt_lib.save(run_dir, st.params, step=int(shard_lib.to_host(st.step)), opt_state=st.opt_state,
-                         key=st.key, config=config, data_stats=stats,
-                         extra={"skipped_total": skipped_total, "name": cfg.name}, keep=cfg.keep)
+    step = int(shard_lib.to_host(st.step))
+    stats = getattr(loader, "stats", None)  # now: a growing store's history grows during the run
+    run = ckpt_lib.run_record(name=cfg.name, run_dir=run_dir, updates=step, batch_size=batch_size,
+                              data_stats=stats, parent=lineage)
+    extra = {"skipped_total": skipped_total, "name": cfg.name, "parent_cumulative": lineage,
+             "cumulative": ckpt_lib.accumulate(lineage, run)}
+    return ckpt_lib.save(run_dir, st.params, step=step, opt_state=st.opt_state, key=st.key, config=config,
+                         data_stats=stats, extra=extra, keep=cfg.keep)
 
   logger = _Logger(run_dir, start, cfg.tensorboard)
   progress = _Progress(start, cfg.steps, cfg.progress and jax.process_index() == 0, cfg.name)
@@ -477,6 +493,7 @@ def fit(loss_fn: LossFn, params: Any, optimizer: optax.GradientTransformation, l
     for i in range(start, cfg.steps):
       batch = loader.batch(i)
       bsize = int(np.shape(jax.tree_util.tree_leaves(batch)[0])[0])
+      batch_size = batch_size or bsize
       state, metrics = step_fn(state, shard_lib.shard_batch(batch, mesh))
       if pending is not None:  # read step i-1's metrics while step i runs
         consume(*pending)

@@ -30,6 +30,21 @@ The paper's rates (1e-5 backbone, 1e-4 action) are for fine-tuning a
 pre-trained VLM; our backbones train from scratch, so the defaults below are
 higher. Warmup is the paper's 1,000 steps scaled down to a tenth of short
 runs. Optimiser state starts fresh in every stage (only params carry over).
+
+Training that accumulates: ``init_from=CKPT`` starts a stage from another
+checkpoint's parameters (e.g. the shipped one) with a fresh optimiser and its
+own warm-up, on any store (e.g. demonstrations from new seeds). Every
+checkpoint records the cumulative updates, demonstrations, store shards and
+seed ranges its parameters have seen over every run they came through
+(``extra["cumulative"]``, :mod:`ucag_jax.train.checkpoint`): the starting
+checkpoint's record plus this run's. ``docs/training.md`` has the recipe.
+
+A growing store: ``data.reindex_every=N`` re-reads ``data_root`` every N
+steps, so shards generators finish while the stage trains join its mixture
+(:mod:`ucag_jax.data.growing`); the store history goes into every checkpoint
+and a resumed run replays it, so resume stays exact. The default mixture is
+then not generated first if the store already has an index (someone is
+filling it).
 """
 
 from __future__ import annotations
@@ -329,10 +344,21 @@ def _join_background(root: str) -> None:
     _say(f"the background generator failed ({e}); completing the store here")
 
 
+def _growing(cfg: TrainConfig) -> int:
+  """``data.reindex_every`` of ``cfg`` (0: the store is read once)."""
+  return int(dict(cfg.data).get("reindex_every", 0) or 0)
+
+
 def ensure_data(cfg: TrainConfig) -> str:
   """The store root; the default mixture is generated first if it is missing (joining a background
-  generator started by :func:`start_background_data`)."""
+  generator started by :func:`start_background_data`), unless the store grows and already has an
+  index: generators are filling it (a background one keeps running), training reads what they finish."""
   root = cfg.data_root
+  from ucag_jax.data import store  # noqa: PLC0415
+  if _growing(cfg) and os.path.exists(os.path.join(root, store.INDEX_FILE)):
+    _say(f"growing store {root}: training on the shards it holds now; new ones join every "
+         f"{_growing(cfg)} steps")
+    return root
   if os.path.abspath(root) == os.path.abspath(DEFAULT_DATA_ROOT):
     if os.path.abspath(root) in _BACKGROUND:
       _join_background(root)
@@ -367,7 +393,8 @@ def _loss_fn(cfg: TrainConfig, pcfg):
 
 
 def _initial_params(cfg: TrainConfig, pcfg, **fit_kw):
-  """Fresh params (stage 1) or stage N−1's, training it first if needed; ``cfg`` unresolved.
+  """``(params, path they came from or None)``: fresh params (stage 0, or 1 without grounding), the
+  ``init_from`` checkpoint's, or stage N−1's, training it first if needed; ``cfg`` unresolved.
 
   ``fit_kw``: :func:`run_stage`'s ``progress`` / ``tensorboard``, for the stages trained first."""
   from ucag_jax.policy import model as model_lib  # noqa: PLC0415
@@ -452,12 +479,21 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
           "the same settings, or pass --fresh to start over")
 
   pcfg = c.policy_config()
+  history = None  # a growing store's history to replay (resume)
   if partial is not None:  # fit resumes it; fresh params are only the template
     from ucag_jax.policy import model as model_lib  # noqa: PLC0415
     params = model_lib.init_policy(jax.random.PRNGKey(c.seed), pcfg)
-    parent = ckpt_lib.read_meta(partial).get("config", {}).get("parent")
+    meta = ckpt_lib.read_meta(partial)
+    parent = meta.get("config", {}).get("parent")
+    history = (meta.get("data_stats") or {}).get("store") if _growing(c) else None
   else:
     params, parent = _initial_params(cfg, pcfg, progress=progress, tensorboard=tensorboard)
+  # What the starting params have seen (fit keeps the record a resumed checkpoint holds instead).
+  lineage = ckpt_lib.cumulative(parent) if parent and os.path.exists(parent) else None
+  if lineage is not None and partial is None:
+    _say(f"stage {c.stage} continues {parent}: {lineage['updates']} updates, {lineage['episodes']} "
+         f"demonstrations, {len(lineage['shards'])} store shards and {len(lineage['runs'])} run(s) so far"
+         + ("" if lineage["complete"] else " (it predates cumulative records: its own run only)"))
   from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
   from ucag_jax.train import losses  # noqa: PLC0415
   if c.stage == 0:
@@ -466,10 +502,13 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   elif c.data_workers > 0:
     root = ensure_data(c)
     from ucag_jax.data import prefetch  # noqa: PLC0415
-    loader = prefetch.ParallelLoader(root, c.loader_config(), seed=c.seed, workers=c.data_workers)
+    loader = prefetch.ParallelLoader(root, c.loader_config(), seed=c.seed, workers=c.data_workers,
+                                     history=history)
   else:
     root = ensure_data(c)
-    loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed)
+    loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed, history=history)
+  if lineage is not None and c.init_from and partial is None and c.stage != 0:  # (a stage chain reuses its data)
+    _warn_seen(lineage, loader.stats)
   groups = losses.STAGE_TRAINS[c.stage]
   ocfg = c.optim_config()
   fcfg = loop.FitConfig(name=f"stage{c.stage}", steps=c.steps, run_root=c.run_root, log_every=c.log_every,
@@ -485,7 +524,7 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   try:
     res = loop.fit(_loss_fn(c, pcfg), params, ocfg.create(params, groups), loader, fcfg,
                    key=jax.random.PRNGKey(c.seed + 1), trainable=optim.trainable_mask(params, groups),
-                   lr_schedules=ocfg.schedules(), config=config, eval_fn=eval_fn)
+                   lr_schedules=ocfg.schedules(), config=config, eval_fn=eval_fn, lineage=lineage)
   finally:
     if hasattr(loader, "close"):
       loader.close()
@@ -493,12 +532,34 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
     raise loop.TimeLimitReached(f"stage {c.stage}: time limit of {c.time_limit_s:g} s reached at step "
                                 f"{res.step} of {c.steps}; checkpoint {res.checkpoint}. Run the same "
                                 "command again to resume it.")
+  total = ckpt_lib.cumulative(res.checkpoint) if res.checkpoint else None
+  if total is not None:
+    _say(f"stage {c.stage}: its params have now seen {total['updates']} updates, {total['episodes']} "
+         f"demonstrations and {len(total['shards'])} store shards over {len(total['runs'])} run(s)")
   plot = plot_loss(run_dir)
   last = res.history.get("loss", [float("nan")])
   _say(f"stage {c.stage} done: checkpoint {res.checkpoint} (last loss {last[-1] if last else float('nan'):.4g}, "
        f"{res.skipped_total} skipped updates); log {os.path.join(run_dir, 'log.csv')}"
        + (f"; plot {plot}" if plot else "") + f"; `tensorboard --logdir {c.run_root}`")
   return res.checkpoint
+
+
+def _warn_seen(lineage: dict, stats: dict) -> None:
+  """Say when this run's data repeats what the starting params have already seen (same shards by
+  SHA-256, or seed ranges that overlap for the same embodiment and task)."""
+  seen = {str(r[2]) for r in lineage.get("shards", [])}
+  again = [r for r in stats.get("shards", []) if str(r[2]) in seen]
+  overlap = []
+  for task, ranges in stats.get("seeds", {}).items():
+    old = lineage.get("seeds", {}).get(task, [])
+    if any(lo <= b and a <= hi for a, b in ranges for lo, hi in old):
+      overlap.append(task)
+  if again:
+    _say(f"note: {len(again)} of this run's {len(stats.get('shards', []))} store shards were already seen by "
+         f"the starting checkpoint (e.g. {again[0][1]}); they add updates, not new demonstrations")
+  if overlap:
+    _say(f"note: seeds of {', '.join(overlap[:5])} overlap the seed ranges the starting checkpoint has seen; "
+         "demonstrations from new seeds need new shard names (ucag_jax.data.generate seeds by shard name)")
 
 
 def grounding_loader(c: TrainConfig, pcfg):
