@@ -149,3 +149,13 @@ def test_workers_and_part_are_exclusive(tmp_path):
     generate.main(["--out", str(tmp_path), "--workers", "0"])
   assert generate.default_workers("mjx") == 1
   assert 1 <= generate.default_workers("c") <= generate.MAX_WORKERS
+
+
+def test_first_part_numbers_shards_on_and_gives_new_seeds():
+  a = generate.plan_jobs(("panda",), 4, 2, ("pick_cube",))
+  b = generate.plan_jobs(("panda",), 4, 2, ("pick_cube",), first_part=100)
+  assert [j.shard for j in b] == ["panda__pick_cube__100.h5", "panda__pick_cube__101.h5"]
+  seeds_a = {j.seed(k) for j in a for k in range(50)}
+  assert not seeds_a & {j.seed(k) for j in b for k in range(50)}
+  with pytest.raises(ValueError, match="first_part"):
+    generate.plan_jobs(("panda",), 4, 2, ("pick_cube",), first_part=-1)

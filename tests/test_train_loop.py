@@ -417,7 +417,8 @@ def test_stage_chain_end_to_end(tmp_path):
   eps = [make_episode(T=40, K=2, S=16, seed=i) for i in range(3)]
   store.write_shard(str(tmp_path / "data"), store.shard_name(0), eps)
   over = ["steps=2", "batch_size=2", "ckpt_every=1", f"run_root={tmp_path / 'runs'}",
-          f"data_root={tmp_path / 'data'}", "grounding=False", "eval_every=0"] + _SMALL_POLICY
+          f"data_root={tmp_path / 'data'}", "grounding=False", "eval_every=0",
+          "data.view_aug_prob=0"] + _SMALL_POLICY  # synthetic episodes: no scene to re-render
   cfg = stages.parse_overrides(stages.TrainConfig(stage=2), over)
   path = stages.run_stage(cfg, progress=False, tensorboard=False)
   s1 = ckpt.restore(str(tmp_path / "runs" / "stage1"))

@@ -182,12 +182,18 @@ def _as_mixture(episodes: "int | Mixture") -> Mixture:
   return episodes if isinstance(episodes, Mixture) else Mixture(episodes=int(episodes))
 
 
-def plan_jobs(embodiments, episodes: "int | Mixture", per_shard: int, tasks=None, scale: float = 1.0) -> list[Job]:
+def plan_jobs(embodiments, episodes: "int | Mixture", per_shard: int, tasks=None, scale: float = 1.0,
+              first_part: int = 0) -> list[Job]:
   """The shards of a mixture, in a fixed order (``tasks``: only these task names).
 
   ``episodes``: a :class:`Mixture`, or an int (a uniform mixture: that many
-  clean episodes per task and variant, starting at home).
+  clean episodes per task and variant, starting at home). ``first_part``:
+  each task's shards are numbered from it (``..._{first_part:03d}.h5`` on):
+  a shard's name sets its seeds (:meth:`Job.seed`), so another number gives
+  demonstrations from seeds no other round used (e.g. 100 for a second round).
   """
+  if first_part < 0:
+    raise ValueError(f"first_part must be >= 0, got {first_part}")
   from ucag_jax import embodiments as emb_lib
   from ucag_jax import experts
   from ucag_jax.sim import tasks as tasks_lib
@@ -214,7 +220,7 @@ def plan_jobs(embodiments, episodes: "int | Mixture", per_shard: int, tasks=None
           continue
         m = -(-k_eps // per_shard)  # shards of at most per_shard episodes, sizes within one of each other
         parts = [k_eps // m + (1 if i < k_eps % m else 0) for i in range(m)]
-        task_jobs += [Job(emb, task.name, variant, i, k, sigma, start) for i, k in enumerate(parts)]
+        task_jobs += [Job(emb, task.name, variant, first_part + i, k, sigma, start) for i, k in enumerate(parts)]
       # Every rollout batch of a task has one size, its smallest shard's (a new batch size compiles
       # the env and the expert again); a bigger shard takes several batches.
       batch = min(j.episodes for j in task_jobs)
@@ -294,7 +300,7 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
 def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
              episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
              backend: str | None = None, image_size: int = 64, progress: bool = True, tasks=None,
-             part: tuple[int, int] | None = None) -> list[dict]:
+             part: tuple[int, int] | None = None, first_part: int = 0) -> list[dict]:
   """Make (or complete) the mixture under ``root``; returns the per-shard statistics.
 
   ``episodes``: a :class:`Mixture` (default :data:`DEFAULT_MIXTURE`) or an int
@@ -306,7 +312,7 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   from tqdm import tqdm
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
-  jobs = plan_jobs(embodiments, episodes, per_shard, tasks, scale)
+  jobs = plan_jobs(embodiments, episodes, per_shard, tasks, scale, first_part)
   own = jobs
   if part is not None:
     own = _parts.block(jobs, *part)
@@ -356,11 +362,11 @@ def report(stats: list[dict]) -> str:
 
 def on_disk(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
             episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
-            tasks=None) -> tuple[list[dict], list[str]]:
+            tasks=None, first_part: int = 0) -> tuple[list[dict], list[str]]:
   """The statistics of the mixture's shards that are complete on disk, and the names of those that are not."""
   root = pathlib.Path(root)
   stats, missing = [], []
-  for job in plan_jobs(embodiments, episodes, per_shard, tasks, scale):
+  for job in plan_jobs(embodiments, episodes, per_shard, tasks, scale, first_part):
     if _shard_done(root, job):
       stats.append(json.loads(_stats_path(root, job.shard).read_text()))
     else:
@@ -370,9 +376,9 @@ def on_disk(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIME
 
 def is_complete(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
                 episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
-                tasks=None) -> bool:
+                tasks=None, first_part: int = 0) -> bool:
   """Every shard of the mixture is on disk (or was given up on, with its statistics saved)."""
-  return not on_disk(root, embodiments, episodes, per_shard, scale, tasks)[1]
+  return not on_disk(root, embodiments, episodes, per_shard, scale, tasks, first_part)[1]
 
 
 def default_workers(backend: str | None = None) -> int:
@@ -411,13 +417,13 @@ def _raise_failed(results: Sequence[tuple[int, pathlib.Path]]) -> None:
 
 
 def generate_parallel(root: str | os.PathLike, workers: int, cli_args: list[str], progress: bool = True,
-                      first_part: int = 0, **kw) -> list[dict]:
+                      own_part: int = 0, **kw) -> list[dict]:
   """:func:`generate` as ``workers`` processes filling ``root`` together (``--part I/N``).
 
-  This process is part ``first_part`` (``kw``: :func:`generate`'s arguments);
-  parts ``first_part + 1 .. N-1`` run ``python -m ucag_jax.data.generate``
+  This process is part ``own_part`` (``kw``: :func:`generate`'s arguments);
+  parts ``own_part + 1 .. N-1`` run ``python -m ucag_jax.data.generate``
   with ``cli_args`` (the same store and mixture on the command line), their
-  output in ``<root>/logs/``; parts below ``first_part`` are someone else's
+  output in ``<root>/logs/``; parts below ``own_part`` are someone else's
   (e.g. :func:`start_part` in the background). Returns the statistics of
   every shard of the mixture on disk. A part that fails raises
   ``RuntimeError`` naming its log (the shards it finished are kept).
@@ -425,13 +431,13 @@ def generate_parallel(root: str | os.PathLike, workers: int, cli_args: list[str]
   root = pathlib.Path(root)
   if workers <= 1:
     return generate(root, progress=progress, **kw)
-  procs = [start_part(root, i, workers, cli_args) for i in range(first_part + 1, workers)]
+  procs = [start_part(root, i, workers, cli_args) for i in range(own_part + 1, workers)]
   try:
-    generate(root, progress=progress, part=(first_part, workers), **kw)
+    generate(root, progress=progress, part=(own_part, workers), **kw)
   finally:
     results = [(p.wait(), path) for p, path in procs]
   _raise_failed(results)
-  keep = {k: kw[k] for k in ("embodiments", "episodes", "per_shard", "scale", "tasks") if k in kw}
+  keep = {k: kw[k] for k in ("embodiments", "episodes", "per_shard", "scale", "tasks", "first_part") if k in kw}
   return on_disk(root, **keep)[0]
 
 
@@ -503,6 +509,9 @@ def main(argv=None) -> int:
   ap.add_argument("--no-progress", action="store_true")
   ap.add_argument("--part", default=None, help="I/N: the I-th of N generators filling one store (0-based): its block of shards, "
                   "then shards the others have not started")
+  ap.add_argument("--first-part", type=int, default=0, metavar="P",
+                  help="number each task's shards from P (a shard's name sets its seeds: e.g. 100 makes a second "
+                       "round of demonstrations from seeds no first round used)")
   ap.add_argument("--report", action="store_true", help="print the tables of what is on disk; generate nothing")
   ap.add_argument("--workers", type=int, default=None, metavar="N",
                   help="generator processes filling the store together (default: one per core up to "
@@ -527,7 +536,7 @@ def main(argv=None) -> int:
   except ValueError as e:
     ap.error(str(e))
   if args.report:
-    stats, missing = on_disk(args.out, embs, mix, args.per_shard, args.scale, tasks)
+    stats, missing = on_disk(args.out, embs, mix, args.per_shard, args.scale, tasks, args.first_part)
     print(report(stats))
     if missing:
       print(f"\n{len(missing)} shard(s) not complete on disk: {', '.join(missing)}")
@@ -545,7 +554,7 @@ def main(argv=None) -> int:
   workers = 1 if part is not None else (args.workers or default_workers(args.backend))
   t0 = time.perf_counter()
   kw = dict(embodiments=embs, episodes=mix, per_shard=args.per_shard, scale=args.scale, backend=args.backend,
-            image_size=args.image_size, tasks=tasks)
+            image_size=args.image_size, tasks=tasks, first_part=args.first_part)
   if workers > 1:
     cli = [a for a in (argv if argv is not None else sys.argv[1:])]
     cli = _without_flag(cli, "--workers")

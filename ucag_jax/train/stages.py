@@ -337,7 +337,7 @@ def _join_background(root: str) -> None:
   from ucag_jax.data import generate as gen  # noqa: PLC0415
   if proc.poll() is None:
     _say(f"joining the background generator of {root} (parts 1..{n - 1} of {n} here)")
-    gen.generate_parallel(root, n, ["--out", root], first_part=1)
+    gen.generate_parallel(root, n, ["--out", root], own_part=1)
   try:
     gen.wait_parts([(proc, log)])
   except RuntimeError as e:  # what it left is made below
