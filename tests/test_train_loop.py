@@ -396,6 +396,15 @@ def test_stage_config_overrides_and_defaults():
   assert (lc.batch_size, lc.n_views, lc.image_size, lc.horizon, lc.colour_jitter) == (
       d2.batch_size, pc.n_views, pc.image_size, pc.horizon, 0.0)
   assert r.optim_config().total_steps == 40
+  # The preset's domain weights unless the command line names its own; base keeps the loader's.
+  assert lc.domain_weights == stages.TINY_DOMAINS
+  own = (("single_arm", 1.0),)
+  assert stages.parse_overrides(cfg, [f"data.domain_weights={own!r}"]).loader_config().domain_weights == own
+  from ucag_jax.data import loader as loader_lib
+  base = stages.TrainConfig(stage=1, config="base").loader_config()
+  assert base.domain_weights == loader_lib.LoaderConfig().domain_weights
+  assert stages.TrainConfig(data_workers=3).workers() == 3 and stages.TrainConfig(data_workers=0).workers() == 0
+  assert 0 <= stages.TrainConfig().workers() <= 4
   with pytest.raises(ValueError, match="unknown override 'bogus'"):
     stages.parse_overrides(cfg, ["bogus=1"])
   with pytest.raises(ValueError, match="not key=value"):

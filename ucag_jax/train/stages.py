@@ -75,15 +75,24 @@ class StageDefaults:
   lr_backbone: float
   lr_action: float
   batch_size: int
+  #: The loader's ``domain_weights`` unless ``data.domain_weights=`` is given (empty: LoaderConfig's).
+  domain_weights: tuple = ()
 
 
 #: ``{(stage, preset): StageDefaults}``. tiny: minutes on 2 CPU cores; base: one GPU.
+#: tiny's stages 1-3 draw 80 % of their samples from the single-arm domain: on a CPU the recipe is sized
+#: for the single-arm suite (experiments/results/train_stage3_fresh_clone_cpu.md: the default mixture at
+#: half single-arm and 1,000 updates gave 2 / 20 on pick_cube); base keeps the loader's mixture.
+TINY_DOMAINS = (("single_arm", 0.8), ("bimanual", 0.05), ("humanoid", 0.05), ("human", 0.1))
 DEFAULTS = {
     (0, "tiny"): StageDefaults(steps=1000, lr_backbone=2e-3, lr_action=1e-3, batch_size=32),
     (0, "base"): StageDefaults(steps=10_000, lr_backbone=1e-3, lr_action=5e-4, batch_size=256),
-    (1, "tiny"): StageDefaults(steps=1000, lr_backbone=1e-3, lr_action=1e-3, batch_size=32),
-    (2, "tiny"): StageDefaults(steps=300, lr_backbone=3e-4, lr_action=1e-3, batch_size=32),
-    (3, "tiny"): StageDefaults(steps=300, lr_backbone=1e-4, lr_action=3e-4, batch_size=16),
+    (1, "tiny"): StageDefaults(steps=2000, lr_backbone=1e-3, lr_action=1e-3, batch_size=32,
+                               domain_weights=TINY_DOMAINS),
+    (2, "tiny"): StageDefaults(steps=300, lr_backbone=3e-4, lr_action=1e-3, batch_size=32,
+                               domain_weights=TINY_DOMAINS),
+    (3, "tiny"): StageDefaults(steps=300, lr_backbone=1e-4, lr_action=3e-4, batch_size=16,
+                               domain_weights=TINY_DOMAINS),
     (1, "base"): StageDefaults(steps=20_000, lr_backbone=2e-4, lr_action=5e-4, batch_size=128),
     (2, "base"): StageDefaults(steps=5_000, lr_backbone=2e-4, lr_action=5e-4, batch_size=256),
     (3, "base"): StageDefaults(steps=5_000, lr_backbone=5e-5, lr_action=1e-4, batch_size=128),
@@ -124,8 +133,9 @@ class TrainConfig:
     seed: data order and init.
     log_every, ckpt_every, keep: logging / checkpointing (``loop.FitConfig``).
     data_workers: loader processes building batches ahead
-      (:class:`ucag_jax.data.prefetch.ParallelLoader`; 0: in-process). Same
-      batches either way, so it is not part of the run's identity.
+      (:class:`ucag_jax.data.prefetch.ParallelLoader`; 0: in-process; -1,
+      the default: one per core but one, at most 4). Same batches either
+      way, so it is not part of the run's identity.
     time_limit_s: stop after this many seconds of training with a checkpoint
       (0: no limit); the same command resumes the run exactly.
     run_root: stage directories go under it.
@@ -151,7 +161,7 @@ class TrainConfig:
   ground_embodiments: tuple = ("panda", "aloha", "gr1")
   ground_layouts: int = 600
   init_from: str = ""
-  eval_every: int = 250
+  eval_every: int = 500
   heldout_renders: int = 20
   heldout_task: str = "panda:pick_cube"
   heldout_episodes: int = 8
@@ -159,7 +169,7 @@ class TrainConfig:
   log_every: int = 10
   ckpt_every: int = 200
   keep: int = 3
-  data_workers: int = 0
+  data_workers: int = -1
   time_limit_s: float = 0.0
   run_root: str = "runs/train"
   data_root: str = DEFAULT_DATA_ROOT
@@ -181,6 +191,12 @@ class TrainConfig:
     if out.warmup_steps is None:
       out = dataclasses.replace(out, warmup_steps=min(1000, out.steps // 10))
     return out
+
+  def workers(self) -> int:
+    """Loader processes: ``data_workers``, or for -1 one per core but one (at most 4)."""
+    if self.data_workers >= 0:
+      return self.data_workers
+    return max(0, min(4, (os.cpu_count() or 1) - 1))
 
   @property
   def run_dir(self) -> str:
@@ -207,6 +223,9 @@ class TrainConfig:
     base = dict(batch_size=c.batch_size, n_views=p.n_views, image_size=p.image_size, horizon=p.horizon,
                 text_len=p.text_len)
     over = dict(self.data)
+    d = DEFAULTS.get((self.stage, self.config))
+    if d is not None and d.domain_weights and "domain_weights" not in over:
+      over["domain_weights"] = tuple(d.domain_weights)
     clash = sorted(set(over) & set(base))
     if clash:
       raise ValueError(f"data.{clash[0]} is set by the policy config / batch_size; override "
@@ -499,10 +518,10 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
   if c.stage == 0:
     root = "reset-only renders"
     loader = grounding_loader(c, pcfg)
-  elif c.data_workers > 0:
+  elif c.workers() > 0:
     root = ensure_data(c)
     from ucag_jax.data import prefetch  # noqa: PLC0415
-    loader = prefetch.ParallelLoader(root, c.loader_config(), seed=c.seed, workers=c.data_workers,
+    loader = prefetch.ParallelLoader(root, c.loader_config(), seed=c.seed, workers=c.workers(),
                                      history=history)
   else:
     root = ensure_data(c)
