@@ -158,10 +158,23 @@ def batch_keys(seeds, family_index) -> jax.Array:
   Returns:
     ``(B, 2)`` uint32 keys, equal row by row to ``Perturbation(FAMILIES[f], s, seed).key()``.
   """
+  return _batch_keys(jnp.asarray(seed_keys(seeds)), jnp.asarray(np.asarray(family_index, np.int32)))
+
+
+def seed_keys(seeds) -> np.ndarray:
+  """``PRNGKey(seed)`` of many seeds at once, in NumPy (no JAX dispatch).
+
+  Args:
+    seeds: ``(B,)`` integer seeds, any int64 (their low 32 bits, and the high
+      32 bits too when ``jax_enable_x64`` is on).
+
+  Returns:
+    ``(B, 2)`` uint32 raw keys; ``jax.random.fold_in(key, FAMILIES.index(f))``
+    of a row is :meth:`Perturbation.key` (:func:`batch_keys` does it).
+  """
   u = np.asarray(seeds, np.int64).view(np.uint64)
   hi = u >> np.uint64(32) if jax.config.jax_enable_x64 else np.zeros_like(u)
-  raw = np.stack([hi, u & np.uint64(0xFFFFFFFF)], axis=-1).astype(np.uint32)  # PRNGKey(seed)
-  return _batch_keys(jnp.asarray(raw), jnp.asarray(np.asarray(family_index, np.int32)))
+  return np.stack([hi, u & np.uint64(0xFFFFFFFF)], axis=-1).astype(np.uint32)
 
 
 @jax.jit
@@ -507,3 +520,25 @@ def perturb_layout(key: jax.Array, obj_qpos_Nx7: jax.Array, region_xy: Sequence[
   z_N = jnp.where(place_N, jnp.asarray(rest_z_N, dtype), obj_qpos_Nx7[:, 2])
   quat_Nx4 = jnp.where(place_N[:, None], quat_Nx4, obj_qpos_Nx7[:, 3:])
   return jnp.concatenate([xy_Nx2, z_N[:, None], quat_Nx4], axis=1)
+
+
+#: An object whose centre lies farther than this outside the region (or below the floor) is parked.
+PARKED_MARGIN_M = 0.25
+
+
+def distractor_mask(obj_qpos_Nx7: jax.Array, region_xy: Sequence[float]) -> jax.Array:
+  """Which objects are parked off the task region: the distractors :func:`perturb_layout` brings in.
+
+  Args:
+    obj_qpos_Nx7: ``(N, 7)`` free-joint qpos (xyz m, quat_wxyz), world frame.
+    region_xy: ``(xmin, xmax, ymin, ymax)`` the table region (m).
+
+  Returns:
+    ``(N,)`` bool: centre more than :data:`PARKED_MARGIN_M` outside the region
+    in x or y, or at ``z <= 0`` (pure jnp).
+  """
+  x0, x1, y0, y1 = region_xy
+  x, y, z = obj_qpos_Nx7[:, 0], obj_qpos_Nx7[:, 1], obj_qpos_Nx7[:, 2]
+  m = PARKED_MARGIN_M
+  inside = (x > x0 - m) & (x < x1 + m) & (y > y0 - m) & (y < y1 + m) & (z > 0.0)
+  return ~inside
