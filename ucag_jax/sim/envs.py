@@ -331,6 +331,11 @@ class Env:
       self._jit_cache[key] = make()
     return self._jit_cache[key]
 
+  def cached(self, key: tuple, make: Callable[[], Any]):
+    """``make()`` once per ``key`` and env, kept with the env (jitted functions built on this env by other
+    modules, e.g. evaluation's device reset: one compile per env, freed with it)."""
+    return self._jitted(key, make)
+
   # ---- C: batched host functions --------------------------------------------------------------
   def _c_mocap(self, cam_path, t_s):
     """C: every environment's mocap poses at times ``t_s (B,)`` (float64), or (None, None)."""
