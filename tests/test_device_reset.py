@@ -106,6 +106,7 @@ def test_one_batch_mixes_families_and_compiles_once(panda):
     _assert_same(_row(mixed, b), _row(_old(panda, f), b), f"row {b} {f}")
   reset.reset(panda, dataclasses.replace(spec, seed=spec.seed + 100))  # a second batch of the same size
   assert dr.fn._cache_size() == n_compiled  # no new compile
+  jax.eval_shape(jax.jit(dr.batched), *spec.device_args())  # the pure twin nests inside another jit
 
 
 @pytest.mark.slow  # ~10 s: another scene to build and compile

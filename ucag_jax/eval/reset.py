@@ -339,12 +339,15 @@ class DeviceReset:
   ``fn(keys, raw_pkeys, family, severity)`` (:meth:`EpisodeSpec.device_args`)
   returns ``(start, setup, case (B,))`` where ``start`` is the batched
   ``EnvState`` on the MJX backend and ``(params, qpos, ctrl, cam_path)`` on
-  the C backend.
+  the C backend. ``batched`` is the same function un-jitted (pure; call it
+  inside another jit, e.g. an episode's: ``fn`` carries compiler options,
+  which JAX refuses on a nested jit).
   """
 
   consts: SceneConsts
   table: InstructionTable
   fn: Any
+  batched: Any
 
 
 def for_env(env) -> DeviceReset:
@@ -367,10 +370,12 @@ def _build(env) -> DeviceReset:
       return env.reset_from_one(params, qpos, cam_path, ctrl), setup, case
     return (params, qpos, ctrl, cam_path), setup, case
 
-  # A few ms of small ops at run time; LLVM's default -O level quadruples their compile on the CPU
-  # (panda: 18 s -> 4.6 s at level 1, same outputs and run time; experiments/results/bench_reset_cpu.md).
+  # A few ms of small ops at run time; on the CPU LLVM's default -O level costs 2-4x their compile
+  # (panda, B = 64: 15.1 -> 7.3 CPU s at level 1, outputs bit for bit the same, run time no slower;
+  # experiments/results/bench_reset_cpu.md).
   opts = {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else None
-  return DeviceReset(sc, table, jax.jit(jax.vmap(one), compiler_options=opts))
+  batched = jax.vmap(one)
+  return DeviceReset(sc, table, jax.jit(batched, compiler_options=opts), batched)
 
 
 def reset(env, spec: EpisodeSpec, instructions: Sequence[str] | None = None):
