@@ -410,3 +410,16 @@ def test_batch_keys_equal_each_perturbations_key():
   got = np.asarray(P.batch_keys(seeds, fams))
   want = np.stack([np.asarray(P.Perturbation(P.FAMILIES[f], 0.5, s).key()) for s, f in zip(seeds, fams)])
   np.testing.assert_array_equal(got, want)
+
+
+def test_background_no_hit_marker_recolours_no_geom():
+  """The ``-1`` that ``SceneInfo.background_geom_ids`` carries for the pattern's miss pixels names no geom:
+  the model's last geom keeps its colour (it once wrapped around to it)."""
+  rgba = jnp.asarray(np.linspace(0.1, 0.9, 5 * 4, dtype=np.float32).reshape(5, 4))
+  rm = R.RenderModel.from_mujoco(mujoco.MjModel.from_xml_string(
+      "<mujoco><worldbody>" + "".join(f'<geom name="g{i}" size=".1"/>' for i in range(5))
+      + "</worldbody></mujoco>")).replace(geom_rgba=rgba)
+  out = np.asarray(P.perturb_background(jax.random.PRNGKey(0), rm, np.array([0, 2, -1]), 1.0).geom_rgba)
+  np.testing.assert_array_equal(out[[1, 3, 4]], np.asarray(rgba)[[1, 3, 4]])
+  assert np.all(out[[0, 2], :3] != np.asarray(rgba)[[0, 2], :3])
+  np.testing.assert_array_equal(out[:, 3], np.asarray(rgba)[:, 3])

@@ -442,14 +442,19 @@ def perturb_background(key: jax.Array, rm: RenderModel, background_geom_ids: jax
                        severity: float | jax.Array) -> RenderModel:
   """Recolour the background geoms: ``rgb <- (1 - s) rgb + s c``, ``c ~ U[0, 1]^3``.
 
-  ``background_geom_ids (Gb,)`` int; alpha and every other geom are kept.
-  Returns a :class:`RenderModel` differing only in those ``geom_rgba`` rows.
+  ``background_geom_ids (Gb,)`` int; negative ids (the ``-1`` that
+  :class:`SceneInfo` adds for the pattern's "nothing hit" pixels) name no
+  geom and are skipped. Alpha and every other geom are kept. Returns a
+  :class:`RenderModel` differing only in those ``geom_rgba`` rows.
   """
   ids = jnp.asarray(background_geom_ids, jnp.int32)
+  G = rm.geom_rgba.shape[0]
+  rows = jnp.where(ids >= 0, ids, G)  # out of range: dropped by the scatter (a -1 would wrap to the last geom)
   s = jnp.asarray(severity, rm.geom_rgba.dtype)
   c_Gbx3 = jax.random.uniform(key, (ids.shape[0], 3), rm.geom_rgba.dtype)
-  old_Gbx3 = rm.geom_rgba[ids, :3]
-  return rm.replace(geom_rgba=rm.geom_rgba.at[ids, :3].set(old_Gbx3 + s * (c_Gbx3 - old_Gbx3)))
+  old_Gbx3 = rm.geom_rgba[jnp.clip(rows, 0, G - 1), :3]
+  new_Gbx3 = old_Gbx3 + s * (c_Gbx3 - old_Gbx3)
+  return rm.replace(geom_rgba=rm.geom_rgba.at[rows, :3].set(new_Gbx3, mode="drop"))
 
 
 # ---- layout -------------------------------------------------------------------------------
