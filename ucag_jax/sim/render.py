@@ -24,6 +24,14 @@ Conventions:
   ``RenderConfig.far_depth_m`` (default ``inf``) where nothing is hit;
 * ``Lights.dir_world`` is the direction light travels (MuJoCo's ``light_dir``).
 
+Images do not test every ray against every geom: the image is cut into
+tiles, and each tile's rays meet only the geoms whose bounding spheres can
+reach it (:mod:`.render_cull`; shadow rays likewise, per light). Planes and
+meshes are tested by every ray. The search is exact (same hits, same
+tie-breaks as ``mjx.ray``) and its temporaries scale with the candidate pairs
+run per chunk, not with pixels x geoms; ``RenderConfig(cull=False)`` keeps
+the exhaustive renderer as the reference.
+
 Shape legend (this module): B batch, K views (not the intrinsics argument
 ``K``), S image side in pixels, P = S * S pixels, G geoms, L lights, C cameras.
 
@@ -40,6 +48,7 @@ was hit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -50,14 +59,10 @@ import numpy as np
 
 from ucag_jax import _pytree
 from ucag_jax import geometry
+from ucag_jax.sim import render_cull
+from ucag_jax.sim import render_primitives as prim
 
-_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
-_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
-_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
-_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
 _CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
-_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
-_MINVAL = float(mujoco.mjMINVAL)
 _DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0], np.float32)
 
 
@@ -124,6 +129,19 @@ class RenderConfig:
     far_depth_m: depth written where no geom is hit.
     shadow_eps_m: shadow rays start this far off the surface, along its normal.
     geomgroup: ``()`` for all geom groups, else 6 flags (1 = draw that group).
+    cull: test each tile of rays only against the geoms whose bounding
+      spheres can reach it (:mod:`.render_cull`); False tests every ray
+      against every geom (the reference; same images).
+    tile_px: culling tile side in pixels (the largest divisor of ``size`` up to this).
+    pairs_per_tile: culling work per chunk: tiles x this many (tile, geom)
+      pairs of each geom type; a view with more candidates runs more chunks,
+      so any value gives the same image.
+    recast_ties: re-cast exhaustively (as with ``cull=False``) the pixels where
+      two hits lie within :data:`.render_cull.TIE_REL` of each other
+      (coincident surfaces), so that float rounding picks their geom as it
+      does there. On XLA:CPU the culled search already rounds as the
+      exhaustive one does (tested); this is for backends where it may not.
+      Doubles the compile time.
   """
 
   lights: Lights = dataclasses.field(default_factory=Lights.default)
@@ -133,6 +151,10 @@ class RenderConfig:
   far_depth_m: float = _pytree.static_field(default=float("inf"))
   shadow_eps_m: float = _pytree.static_field(default=1e-4)
   geomgroup: tuple[int, ...] = _pytree.static_field(default=())
+  cull: bool = _pytree.static_field(default=True)
+  tile_px: int = _pytree.static_field(default=8)
+  pairs_per_tile: int = _pytree.static_field(default=1)
+  recast_ties: bool = _pytree.static_field(default=False)
 
 
 class _GeomStatics:
@@ -246,70 +268,74 @@ def _ray_model(rm: RenderModel) -> _RayModel:
 
 def _geom_filter(rm: RenderModel, geomgroup: tuple[int, ...]) -> np.ndarray:
   """Static part of ``mjx.ray``'s geom filter (``flg_static=True``). ``(G,)`` bool."""
-  st = rm.statics
+  return _filter_mask(rm.statics, geomgroup)
+
+
+def _filter_mask(st: _GeomStatics, geomgroup: tuple[int, ...]) -> np.ndarray:
   keep = np.ones(st.geom_type.shape[0], bool)
   if geomgroup:
     keep &= np.asarray(geomgroup, bool)[np.clip(st.geom_group, 0, mujoco.mjNGROUP - 1)]
   return keep
 
 
-def _ray_cylinder(size: jax.Array, pnt: jax.Array, vec: jax.Array) -> jax.Array:
-  """Ray parameter of the first hit with a cylinder in its frame, inf if none.
+def _nearest_dense(rm: RenderModel, geom_xpos: jax.Array, geom_xmat: jax.Array, pnt_world: jax.Array,
+                   vec_world: jax.Array, geomgroup: tuple[int, ...],
+                   ids: np.ndarray | None = None) -> tuple[jax.Array, jax.Array]:
+  """``mjx.ray`` over every geom (or only ``ids (D,)``, static), then the cylinders.
 
-  ``size (3,)`` = (radius, half-height, -), ``pnt (3,)``, ``vec (3,)`` local.
-  Divisions are guarded (``where`` on the denominator) so no branch makes NaN.
+  Returns ``(x (), geom_id ())``, inf / -1 on a miss.
   """
-  r, h = size[0], size[1]
-  a = vec[:2] @ vec[:2]
-  b = vec[:2] @ pnt[:2]
-  c = pnt[:2] @ pnt[:2] - r * r
-  det = b * b - a * c
-  sq = jnp.sqrt(jnp.maximum(det, 0.0))
-  side_ok = (det >= _MINVAL) & (a >= _MINVAL)
-  a_safe = jnp.where(side_ok, a, 1.0)
+  if ids is None:
+    model, poses, to_gid = _ray_model(rm), _GeomPoses(geom_xpos, geom_xmat), None
+  else:
+    st = rm.statics
+    model = _RayModel(st.geom_type[ids], st.geom_bodyid[ids], st.body_weldid, st.geom_group[ids], st.geom_dataid[ids],
+                      st.mesh_faceadr, st.mesh_vertadr, st.mesh_face, st.mesh_vert, st.nmeshface, st.nmeshvert,
+                      geom_size=rm.geom_size[ids], geom_rgba=rm.geom_rgba[ids], geom_matid=np.full(ids.size, -1),
+                      mat_rgba=np.ones((1, 4), np.float32))
+    poses, to_gid = _GeomPoses(geom_xpos[ids], geom_xmat[ids]), jnp.asarray(ids, jnp.int32)
+  dist, gid = mjx.ray(model, poses, pnt_world, vec_world, geomgroup=geomgroup)
+  gid = gid.astype(jnp.int32)
+  if to_gid is not None:
+    gid = jnp.where(gid >= 0, to_gid[jnp.maximum(gid, 0)], -1)
+  dist = jnp.where(gid >= 0, dist, jnp.inf)
 
-  def side(x):
-    valid = side_ok & (x >= 0) & (jnp.abs(pnt[2] + x * vec[2]) <= h)
-    return jnp.where(valid, x, jnp.inf)
+  cyl = (rm.statics.geom_type == _CYLINDER) & _geom_filter(rm, geomgroup)
+  if ids is not None:
+    cyl &= np.isin(np.arange(cyl.size), ids)
+  (cyl_ids,) = np.nonzero(cyl)
+  if cyl_ids.size:  # mjx.ray 3.17 has no cylinder test
+    R = geom_xmat[cyl_ids]
+    p_loc = jnp.einsum("nji,nj->ni", R, pnt_world - geom_xpos[cyl_ids])
+    v_loc = jnp.einsum("nji,j->ni", R, vec_world)
+    cd = jax.vmap(prim.ray_cylinder)(rm.geom_size[cyl_ids], p_loc, v_loc)
+    cd = jnp.where(rm.geom_rgba[cyl_ids, 3] != 0, cd, jnp.inf)
+    k = jnp.argmin(cd)
+    closer = cd[k] < dist
+    dist = jnp.where(closer, cd[k], dist)
+    gid = jnp.where(closer, jnp.asarray(cyl_ids, jnp.int32)[k], gid)
+  return dist, gid
 
-  x = jnp.minimum(side((-b - sq) / a_safe), side((-b + sq) / a_safe))
-  cap_ok = jnp.abs(vec[2]) >= _MINVAL
-  vz_safe = jnp.where(cap_ok, vec[2], 1.0)
-  for sign in (-1.0, 1.0):
-    xc = (sign * h - pnt[2]) / vz_safe
-    q = pnt[:2] + xc * vec[:2]
-    valid = cap_ok & (xc >= 0) & (q @ q <= r * r)
-    x = jnp.minimum(x, jnp.where(valid, xc, jnp.inf))
-  return x
 
-
-def _normal_local(gtype: jax.Array, size: jax.Array, p: jax.Array, vec: jax.Array) -> jax.Array:
-  """Outward unit normal at a surface point ``p (3,)`` in the geom frame. -> ``(3,)``.
-
-  All candidates are computed and one is selected by ``gtype``; each one is
-  NaN-free for any input (``normalize`` returns 0 for 0, sizes are guarded).
-  Unknown types (mesh) get ``-vec`` normalised: flat, facing the ray.
-  """
-  size_safe = jnp.where(size > 0, size, 1.0)
-  ez = jnp.array([0.0, 0.0, 1.0], p.dtype)
-  plane = ez
-  sphere = geometry.normalize(p)
-  ellipsoid = geometry.normalize(p / (size_safe * size_safe))
-  capsule = geometry.normalize(p - jnp.clip(p[2], -size[1], size[1]) * ez)
-  radial = geometry.normalize(p * jnp.array([1.0, 1.0, 0.0], p.dtype))
-  rho = geometry.safe_norm(p[:2])
-  on_cap = jnp.abs(jnp.abs(p[2]) - size[1]) < jnp.abs(rho - size[0])
-  cylinder = jnp.where(on_cap, jnp.sign(p[2]) * ez, radial)
-  k = jnp.argmax(jnp.abs(p) / size_safe)
-  box = jnp.where(jnp.arange(3) == k, jnp.sign(p), 0.0).astype(p.dtype)
-  facing = -geometry.normalize(vec)
-  return jnp.select([gtype == _PLANE, gtype == _SPHERE, gtype == _ELLIPSOID, gtype == _CAPSULE,
-                     gtype == _CYLINDER, gtype == _BOX], [plane, sphere, ellipsoid, capsule, cylinder, box], facing)
+def _surface_normal(rm: RenderModel, geom_xpos: jax.Array, geom_xmat: jax.Array, pnt_world: jax.Array,
+                    vec_world: jax.Array, dist: jax.Array, gid: jax.Array) -> jax.Array:
+  """Unit world normal ``(3,)`` at the hit ``pnt + dist * vec`` on geom ``gid``, facing the ray; 0 on a miss."""
+  hit = gid >= 0
+  g = jnp.maximum(gid, 0)
+  R = geom_xmat[g]
+  p_world = pnt_world + jnp.where(hit, dist, 0.0) * vec_world
+  gtype = jnp.asarray(rm.statics.geom_type)[g]
+  n_loc = prim.normal_local(gtype, rm.geom_size[g], R.T @ (p_world - geom_xpos[g]), R.T @ vec_world)
+  n = R @ n_loc
+  n = jnp.where(jnp.dot(n, vec_world) > 0, -n, n)
+  return jnp.where(hit, n, 0.0)
 
 
 def cast_ray(rm: RenderModel, geom_xpos: jax.Array, geom_xmat: jax.Array, pnt_world: jax.Array, vec_world: jax.Array,
              geomgroup: tuple[int, ...] = ()) -> tuple[jax.Array, jax.Array, jax.Array]:
   """First geom hit by the ray ``pnt + x * vec, x >= 0`` (one ray; vmap for more).
+
+  Tests the ray against every geom (images use culled tiles instead, same hits).
 
   Args:
     rm: :class:`RenderModel`.
@@ -324,31 +350,121 @@ def cast_ray(rm: RenderModel, geom_xpos: jax.Array, geom_xmat: jax.Array, pnt_wo
     miss), ``geom_id ()`` int32 (-1 on a miss), and ``normal_world (3,)`` the
     unit surface normal there, turned to face the ray origin (0 on a miss).
   """
-  dist, gid = mjx.ray(_ray_model(rm), _GeomPoses(geom_xpos, geom_xmat), pnt_world, vec_world, geomgroup=geomgroup)
-  gid = gid.astype(jnp.int32)
-  dist = jnp.where(gid >= 0, dist, jnp.inf)
+  dist, gid = _nearest_dense(rm, geom_xpos, geom_xmat, pnt_world, vec_world, geomgroup)
+  return dist, gid, _surface_normal(rm, geom_xpos, geom_xmat, pnt_world, vec_world, dist, gid)
 
-  (cyl_ids,) = np.nonzero((rm.statics.geom_type == _CYLINDER) & _geom_filter(rm, geomgroup))
-  if cyl_ids.size:  # mjx.ray 3.17 has no cylinder test
-    R = geom_xmat[cyl_ids]
-    p_loc = jnp.einsum("nji,nj->ni", R, pnt_world - geom_xpos[cyl_ids])
-    v_loc = jnp.einsum("nji,j->ni", R, vec_world)
-    cd = jax.vmap(_ray_cylinder)(rm.geom_size[cyl_ids], p_loc, v_loc)
-    cd = jnp.where(rm.geom_rgba[cyl_ids, 3] != 0, cd, jnp.inf)
-    k = jnp.argmin(cd)
-    closer = cd[k] < dist
-    dist = jnp.where(closer, cd[k], dist)
-    gid = jnp.where(closer, jnp.asarray(cyl_ids, jnp.int32)[k], gid)
 
-  hit = gid >= 0
-  g = jnp.maximum(gid, 0)
-  R = geom_xmat[g]
-  p_world = pnt_world + jnp.where(hit, dist, 0.0) * vec_world
-  gtype = jnp.asarray(rm.statics.geom_type)[g]
-  n_loc = _normal_local(gtype, rm.geom_size[g], R.T @ (p_world - geom_xpos[g]), R.T @ vec_world)
-  n = R @ n_loc
-  n = jnp.where(jnp.dot(n, vec_world) > 0, -n, n)
-  return dist, gid, jnp.where(hit, n, 0.0)
+# ---- culled rays (images) -------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _cull_plan(statics: _GeomStatics, geomgroup: tuple[int, ...]) -> render_cull.CullPlan:
+  return render_cull.cull_plan(statics.geom_type, _filter_mask(statics, geomgroup))
+
+
+def _nearest_culled(rm: RenderModel, cfg: RenderConfig, geom_xpos: jax.Array, geom_xmat: jax.Array,
+                    T_world_cam: jax.Array, dir_cam_Px3: jax.Array, vec_Px3: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """Same ``(x (P,), geom_id (P,))`` as :func:`_nearest_dense` on every primary ray, by culled tiles.
+
+  With ``cfg.recast_ties``, pixels where a second hit lies within the tie
+  tolerance of the nearest (coincident surfaces: float rounding decides which
+  one wins) are re-cast against every geom with :func:`_nearest_dense`.
+  """
+  plan = _cull_plan(rm.statics, cfg.geomgroup)
+  S = cfg.size
+  if not plan.gid_of_rank.size:  # nothing can be drawn
+    return jnp.full(S * S, jnp.inf, vec_Px3.dtype), jnp.full(S * S, -1, jnp.int32)
+  t = render_cull.tile_side(S, cfg.tile_px)
+  vec_TxQx3 = render_cull.to_tiles(vec_Px3.reshape(S, S, 3), t)
+  dir_TxQx3 = render_cull.to_tiles(dir_cam_Px3.reshape(S, S, 3), t)
+  T, Q = vec_TxQx3.shape[:2]
+  pnt = T_world_cam[:3, 3]
+  rank = jnp.asarray(plan.rank)
+  best_d = jnp.full((T, Q), jnp.inf, vec_Px3.dtype)
+  best_p = jnp.full((T, Q), render_cull.NO_PRIO, jnp.int32)
+  tie = jnp.zeros((T, Q), bool) if cfg.recast_ties else None
+  if plan.dense_ids.size:
+    ray = lambda v: _nearest_dense(rm, geom_xpos, geom_xmat, pnt, v, cfg.geomgroup, plan.dense_ids)
+    best_d, gid = jax.vmap(jax.vmap(ray))(vec_TxQx3)
+    best_p = jnp.where(gid >= 0, rank[jnp.maximum(gid, 0)], render_cull.NO_PRIO)
+  # Ray origins in every geom's frame, computed as mjx.ray computes them (so they round the same).
+  pnt_loc_Gx3 = jax.vmap(lambda R, y: R.T @ (pnt - y))(geom_xmat, geom_xpos)
+  for gtype, ids in plan.groups:
+    ids_j = jnp.asarray(ids)
+    xpos_N, xmat_N, size_N = geom_xpos[ids_j], geom_xmat[ids_j], rm.geom_size[ids_j]
+    if gtype == _CYLINDER:  # as _nearest_dense computes them
+      pnt_N = jnp.einsum("nji,nj->ni", xmat_N, pnt - xpos_N)
+    else:
+      pnt_N = pnt_loc_Gx3[ids_j]
+    pre_fn, test = prim.PAIR_TESTS[gtype]
+    pre_N = jax.vmap(pre_fn)(size_N, pnt_N)
+
+    def hits(tile_M, geom_M, xmat_N=xmat_N, size_N=size_N, pnt_N=pnt_N, pre_N=pre_N, test=test):
+      vec_loc_MxQx3 = prim.rotate_T(xmat_N[geom_M], vec_TxQx3[tile_M])
+      pre_M = jax.tree.map(lambda x: x[geom_M], pre_N)
+      return jax.vmap(lambda s, p, c, v: jax.vmap(lambda u: test(s, p, u, c))(v))(size_N[geom_M], pnt_N[geom_M],
+                                                                                 pre_M, vec_loc_MxQx3)
+
+    mask_TxN = render_cull.frustum_mask(T_world_cam, xpos_N, render_cull.bounding_radius(gtype, size_N), dir_TxQx3)
+    mask_TxN &= render_cull.box_frustum_mask(T_world_cam, xpos_N, xmat_N, render_cull.half_extents(gtype, size_N),
+                                             dir_TxQx3)
+    mask_TxN &= (rm.geom_rgba[ids_j, 3] != 0)[None]
+    budget = T * min(cfg.pairs_per_tile, ids.size)
+    best_d, best_p, tie = render_cull.nearest(mask_TxN, budget, hits, rank[ids_j], best_d, best_p, tie)
+  found = best_p < render_cull.NO_PRIO
+  gid = jnp.where(found, jnp.asarray(plan.gid_of_rank)[jnp.where(found, best_p, 0)], -1)
+  dist = jnp.where(found, best_d, jnp.inf)
+  dist_P, gid_P = (render_cull.from_tiles(x, S).reshape(-1) for x in (dist, gid))
+  if not cfg.recast_ties:
+    return dist_P, gid_P
+  tie_P = render_cull.from_tiles(tie, S).reshape(-1)
+  recast = lambda idx: jax.vmap(lambda v: _nearest_dense(rm, geom_xpos, geom_xmat, pnt, v, cfg.geomgroup))(vec_Px3[idx])
+  return render_cull.refine(tie_P, max(16, S * S // 32), recast, (dist_P, gid_P))
+
+
+def _occluded_culled(rm: RenderModel, cfg: RenderConfig, geom_xpos: jax.Array, geom_xmat: jax.Array,
+                     p_Px3: jax.Array, used_P: jax.Array, dir_world_Lx3: jax.Array) -> jax.Array:
+  """``(P, L)`` bool: does the ray from ``p`` against each light's direction hit any geom.
+
+  Same answer as ``cast_ray(p, -dir)[1] >= 0`` wherever ``used_P (P,)``;
+  unused pixels (misses) get some answer.
+  """
+  plan = _cull_plan(rm.statics, cfg.geomgroup)
+  S = cfg.size
+  t = render_cull.tile_side(S, cfg.tile_px)
+  p_TxQx3 = render_cull.to_tiles(p_Px3.reshape(S, S, 3), t)
+  used_TxQ = render_cull.to_tiles(used_P.reshape(S, S), t)
+  T, Q = used_TxQ.shape
+
+  def one_light(dir_3):
+    w = -dir_3
+    hit_TxQ = jnp.zeros((T, Q), bool)
+    if plan.dense_ids.size:
+      ray = lambda p: _nearest_dense(rm, geom_xpos, geom_xmat, p, w, cfg.geomgroup, plan.dense_ids)
+      hit_TxQ = jax.vmap(jax.vmap(lambda p: ray(p)[1] >= 0))(p_TxQx3)
+    for gtype, ids in plan.groups:
+      ids_j = jnp.asarray(ids)
+      xpos_N, xmat_N, size_N = geom_xpos[ids_j], geom_xmat[ids_j], rm.geom_size[ids_j]
+      vec_loc_Nx3 = jax.vmap(lambda R: R.T @ w)(xmat_N)
+      test = prim.ray_test(gtype)
+
+      def hits(tile_M, geom_M, xpos_N=xpos_N, xmat_N=xmat_N, size_N=size_N, vec_loc_Nx3=vec_loc_Nx3, test=test):
+        pnt_loc_MxQx3 = jax.vmap(lambda R, y, p: jax.vmap(lambda u: R.T @ (u - y))(p))(
+            xmat_N[geom_M], xpos_N[geom_M], p_TxQx3[tile_M])
+        return jax.vmap(lambda s, p, v: jax.vmap(lambda u: test(s, u, v))(p))(size_N[geom_M], pnt_loc_MxQx3,
+                                                                             vec_loc_Nx3[geom_M])
+
+      mask_TxN = render_cull.light_mask(xpos_N, render_cull.bounding_radius(gtype, size_N), p_TxQx3, used_TxQ, w)
+      mask_TxN &= (rm.geom_rgba[ids_j, 3] != 0)[None]
+      hit_TxQ = render_cull.any_hit(mask_TxN, T * min(cfg.pairs_per_tile, ids.size), hits, hit_TxQ)
+    return render_cull.from_tiles(hit_TxQ, S).reshape(-1)
+
+  return jax.vmap(one_light, out_axes=1)(dir_world_Lx3)
+
+
+def _pixel_dirs_cam(K: jax.Array, size: int) -> jax.Array:
+  """Camera-frame directions through every pixel centre, z = 1. ``(3, 3) -> (P, 3)``, row-major pixels."""
+  c = jnp.arange(size, dtype=K.dtype) + 0.5
+  uv_Px2 = jnp.stack(jnp.meshgrid(c, c, indexing="xy"), axis=-1).reshape(-1, 2)  # (u = column, v = row)
+  return jax.vmap(lambda uv: geometry.unproject(K, uv, jnp.asarray(1.0, K.dtype)))(uv_Px2)
 
 
 def _primary_rays(T_world_cam: jax.Array, K: jax.Array, size: int) -> jax.Array:
@@ -357,17 +473,19 @@ def _primary_rays(T_world_cam: jax.Array, K: jax.Array, size: int) -> jax.Array:
   With that scale a ray's hit parameter is its depth along the optical axis.
   ``(4, 4), (3, 3) -> (P, 3)``, rows in row-major pixel order.
   """
-  c = jnp.arange(size, dtype=K.dtype) + 0.5
-  uv_Px2 = jnp.stack(jnp.meshgrid(c, c, indexing="xy"), axis=-1).reshape(-1, 2)  # (u = column, v = row)
-  dir_cam_Px3 = jax.vmap(lambda uv: geometry.unproject(K, uv, jnp.asarray(1.0, K.dtype)))(uv_Px2)
-  return dir_cam_Px3 @ T_world_cam[:3, :3].T
+  return _pixel_dirs_cam(K, size) @ T_world_cam[:3, :3].T
 
 
 # ---- images -------------------------------------------------------------------------
 def _trace(rm, cfg, geom_xpos, geom_xmat, T_world_cam, K):
-  vec_Px3 = _primary_rays(T_world_cam, K, cfg.size)
+  dir_cam_Px3 = _pixel_dirs_cam(K, cfg.size)
+  vec_Px3 = dir_cam_Px3 @ T_world_cam[:3, :3].T
   pnt = T_world_cam[:3, 3]
-  depth_P, gid_P, n_Px3 = jax.vmap(lambda v: cast_ray(rm, geom_xpos, geom_xmat, pnt, v, cfg.geomgroup))(vec_Px3)
+  if not cfg.cull:
+    depth_P, gid_P, n_Px3 = jax.vmap(lambda v: cast_ray(rm, geom_xpos, geom_xmat, pnt, v, cfg.geomgroup))(vec_Px3)
+    return pnt, vec_Px3, depth_P, gid_P, n_Px3
+  depth_P, gid_P = _nearest_culled(rm, cfg, geom_xpos, geom_xmat, T_world_cam, dir_cam_Px3, vec_Px3)
+  n_Px3 = jax.vmap(lambda v, x, g: _surface_normal(rm, geom_xpos, geom_xmat, pnt, v, x, g))(vec_Px3, depth_P, gid_P)
   return pnt, vec_Px3, depth_P, gid_P, n_Px3
 
 
@@ -397,10 +515,14 @@ def render(rm: RenderModel, cfg: RenderConfig, geom_xpos: jax.Array, geom_xmat: 
   if cfg.shadows:
     p_Px3 = pnt + jnp.where(hit_P, depth_P, 0.0)[:, None] * vec_Px3 + cfg.shadow_eps_m * n_Px3
 
-    def occluded(p, d):
-      return cast_ray(rm, geom_xpos, geom_xmat, p, -d, cfg.geomgroup)[1] >= 0
+    if cfg.cull:
+      occluded_PxL = _occluded_culled(rm, cfg, geom_xpos, geom_xmat, p_Px3, hit_P, lights.dir_world)
+    else:
 
-    occluded_PxL = jax.vmap(lambda p: jax.vmap(lambda d: occluded(p, d))(lights.dir_world))(p_Px3)
+      def occluded(p, d):
+        return cast_ray(rm, geom_xpos, geom_xmat, p, -d, cfg.geomgroup)[1] >= 0
+
+      occluded_PxL = jax.vmap(lambda p: jax.vmap(lambda d: occluded(p, d))(lights.dir_world))(p_Px3)
     lambert_PxL = jnp.where(occluded_PxL, 0.0, lambert_PxL)
   light_Px3 = lights.ambient_rgb + lambert_PxL @ (lights.intensity[:, None] * lights.rgb)
   albedo_Px3 = rm.geom_rgba[jnp.maximum(gid_P, 0), :3]
