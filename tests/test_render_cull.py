@@ -208,7 +208,7 @@ def test_edge_cameras_layouts_and_ties(scene, shadows):
   T_V, K_V = _edge_views(m, d, rm)
   rm2, xpos_B, xmat_B = _twin_and_invisible(m, rm, *_layouts(m, d, jax.random.PRNGKey(0), 3))
   cfg = R.RenderConfig(size=SIZE, shadows=shadows)
-  assert cfg.pairs_per_tile == 1  # so a view runs several chunks
+  cfg = cfg.replace(pairs_per_tile=1)  # so a view runs several chunks
   dense, culled = _render_both(rm2, cfg, xpos_B, xmat_B, T_V, K_V)
   _assert_same(dense, culled, f"shadows={shadows}")
   _check_edges(m, np.asarray(dense.geom_id), twins=True)

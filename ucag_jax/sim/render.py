@@ -153,7 +153,7 @@ class RenderConfig:
   geomgroup: tuple[int, ...] = _pytree.static_field(default=())
   cull: bool = _pytree.static_field(default=True)
   tile_px: int = _pytree.static_field(default=8)
-  pairs_per_tile: int = _pytree.static_field(default=1)
+  pairs_per_tile: int = _pytree.static_field(default=2)
   recast_ties: bool = _pytree.static_field(default=False)
 
 
