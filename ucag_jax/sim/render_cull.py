@@ -1,8 +1,10 @@
 """Which geoms can a tile of rays hit: per-tile culling for :mod:`ucag_jax.sim.render`.
 
 The image is cut into square tiles of pixels. Every geom of one type group
-(all boxes, all capsules, ...) is bounded by a sphere; a tile keeps a geom as
-a candidate only when that sphere can meet one of the tile's rays. The
+(all boxes, all capsules, ...) is bounded by a sphere and by a box; a tile
+keeps a geom as a candidate only when both can meet one of the tile's rays.
+Planes (unbounded), meshes and types with fewer than :data:`MIN_GROUP` geoms
+are tested by every ray (:func:`cull_plan`). The
 candidate (tile, geom) pairs of a view are compacted into one list and run in
 chunks of a fixed size M, so the ray tests cost M x Q per chunk, not P x G,
 and temporaries are bounded by the chunk, whatever the number of geoms. A
@@ -19,6 +21,8 @@ float32 rounding of the ray tests (~1e-6 m at metre scale).
   lie in the wedge bounded by its extreme pixel directions, so a sphere is a
   candidate if it is not wholly outside one of the wedge's four planes or
   behind the camera. A camera inside a sphere keeps it everywhere.
+  :func:`box_frustum_mask` projects a box's corners onto the image plane
+  (boxes reaching behind the camera plane are kept everywhere).
 * Shadow rays (:func:`light_mask`) are parallel (directional lights) and start
   at surface points; a sphere is a candidate if its disc, seen along the
   light, overlaps the box of the tile's start points and it is not wholly
