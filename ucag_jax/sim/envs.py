@@ -245,11 +245,15 @@ class Env:
     new = jnp.where(used, jnp.where(use, command_80, 0.0).astype(A.dtype) @ A, ctrl)
     return jnp.clip(new, self.ctrl_lo, self.ctrl_hi)
 
-  def initial(self, key):
+  def initial(self, key, task_id=None):
     """One episode's ``params`` (the task's layout), home ``qpos (nq,)`` with the objects placed, and the
-    moving camera's ``cam_path (10,)`` (zeros without one), from its key (pure; vmap it)."""
+    moving camera's ``cam_path (10,)`` (zeros without one), from its key (pure; vmap it).
+
+    ``task_id``: ``()`` int, the episode's task when the env's task is a
+    :class:`~ucag_jax.sim.tasks.TaskSwitch` (several tasks, one compile); None otherwise."""
     k_task, k_cam = jax.random.split(key)
-    params = self.task.sample(k_task, self.scene)
+    params = (self.task.sample(k_task, self.scene) if task_id is None
+              else self.task.sample(k_task, self.scene, task_id=task_id))
     qpos = jnp.asarray(self.scene.home_qpos)
     for i, a in enumerate(self.static.object_qpos_adr):
       qpos = qpos.at[a:a + 7].set(params.object_qpos[i])

@@ -27,7 +27,8 @@ family; ``sample(key)`` without a scene uses the family's reference scene
 (``Family.reference_embodiment``).
 
 Modules: :mod:`.base` (``TaskParams``, ``Task``, the registry), :mod:`.sampling`
-(layout sampling), :mod:`.predicates` (state predicates and thresholds),
+(layout sampling), :mod:`.switch` (several tasks as one, the task per
+episode: :class:`TaskSwitch`), :mod:`.predicates` (state predicates and thresholds),
 :mod:`.success_states` (solved-state builders), and one module per task family
 holding its tasks and their paraphrases: :mod:`.single_arm`, :mod:`.bimanual`,
 :mod:`.humanoid`. A new task is a :class:`Task` subclass passed to
@@ -84,6 +85,7 @@ from ucag_jax.sim.tasks.predicates import (
 )
 from ucag_jax.sim.tasks.sampling import MARGIN_M, N_CANDIDATES, sample_layout
 from ucag_jax.sim.tasks.success_states import LIFTED_STATE_M
+from ucag_jax.sim.tasks.switch import TaskSwitch, TaskSwitchParams
 # The family modules register their tasks on import, in this order.
 from ucag_jax.sim.tasks import single_arm
 from ucag_jax.sim.tasks import bimanual
