@@ -113,18 +113,21 @@ class EpisodeSpec:
     family: ``(B,)`` int32 indices into :data:`perturb.FAMILIES` (no
       perturbation: ``noise`` at severity 0).
     severity: ``(B,)`` float64 in [0, 1].
+    task: ``(B,)`` int32 task indices of a :class:`~ucag_jax.sim.tasks.TaskSwitch`
+      env (its ``tasks``), or None for an env of one task.
   """
 
   seed: np.ndarray
   perturb_seed: np.ndarray
   family: np.ndarray
   severity: np.ndarray
+  task: np.ndarray | None = None
 
   def __post_init__(self):
     n = np.shape(self.seed)
     if len(n) != 1 or not n[0]:
       raise ValueError(f"seeds must be a non-empty (B,) array, got shape {n}")
-    for name in ("perturb_seed", "family", "severity"):
+    for name in ("perturb_seed", "family", "severity") + (() if self.task is None else ("task",)):
       if np.shape(getattr(self, name)) != n:
         raise ValueError(f"{name} must have shape {n} like seed, got {np.shape(getattr(self, name))}")
     fam, sev = np.asarray(self.family), np.asarray(self.severity)
@@ -132,6 +135,27 @@ class EpisodeSpec:
       raise ValueError(f"family indices must be in [0, {len(perturb_lib.FAMILIES)}), got {np.unique(fam)}")
     if not np.all((sev >= 0.0) & (sev <= 1.0)):
       raise ValueError(f"severities must be in [0, 1], got {np.unique(sev)}")
+    if self.task is not None and np.any(np.asarray(self.task) < 0):
+      raise ValueError(f"task indices must be >= 0, got {np.unique(self.task)}")
+
+  def with_task(self, task_id) -> "EpisodeSpec":
+    """The same rows, every one (``task_id`` an int) or each (``(B,)``) on that task of a switch env."""
+    return dataclasses.replace(self, task=np.broadcast_to(np.asarray(task_id, np.int32), self.seed.shape).copy())
+
+  @staticmethod
+  def concat(specs: Sequence["EpisodeSpec"]) -> "EpisodeSpec":
+    """The rows of ``specs`` one after another (all with task indices or none)."""
+    with_task = {s.task is not None for s in specs}
+    if len(with_task) != 1:
+      raise ValueError("concat: either every spec has task indices or none has")
+    cat = lambda name: np.concatenate([getattr(s, name) for s in specs])  # noqa: E731
+    return EpisodeSpec(cat("seed"), cat("perturb_seed"), cat("family"), cat("severity"),
+                       cat("task") if with_task.pop() else None)
+
+  def take(self, rows: np.ndarray) -> "EpisodeSpec":
+    """The rows ``rows (B',)`` (indices) of the batch."""
+    return EpisodeSpec(*(None if getattr(self, f.name) is None else np.asarray(getattr(self, f.name))[rows]
+                         for f in dataclasses.fields(self)))
 
   @staticmethod
   def of(seeds: Sequence[int], perturbation: perturb_lib.Perturbation | None = None) -> "EpisodeSpec":
@@ -182,6 +206,9 @@ class InstructionTable:
     heldout: the held-out paraphrases of each case (the language family's).
     text_bytes: ``(V^C + 1, T)`` uint8; text_mask ``(V^C + 1, T)`` bool.
     n_slots: C, the task's choice slots (0: the params have no ``choice``).
+    n_tasks: 1; or, for the tables of a switch's tasks stacked (:meth:`stack`),
+      their number M, every field then ``M (V^C + 1)`` rows, task i's from row
+      ``i (V^C + 1)`` on.
   """
 
   text: tuple[str | None, ...]
@@ -189,6 +216,21 @@ class InstructionTable:
   text_bytes: np.ndarray
   text_mask: np.ndarray
   n_slots: int
+  n_tasks: int = 1
+
+  @property
+  def rows_per_task(self) -> int:
+    return len(self.text) // self.n_tasks
+
+  @staticmethod
+  def stack(tables: Sequence["InstructionTable"]) -> "InstructionTable":
+    """One table over the tasks of a switch: task i's cases offset by ``i (V^C + 1)`` rows."""
+    slots = {t.n_slots for t in tables}
+    if len(slots) != 1 or any(t.n_tasks != 1 for t in tables):
+      raise ValueError(f"stack: the tables must be of single tasks with equal choice slots, got {sorted(slots)}")
+    return InstructionTable(sum((t.text for t in tables), ()), sum((t.heldout for t in tables), ()),
+                            np.concatenate([t.text_bytes for t in tables]),
+                            np.concatenate([t.text_mask for t in tables]), slots.pop(), len(tables))
 
   @staticmethod
   def of(task, params_shape) -> "InstructionTable":
@@ -213,23 +255,27 @@ class InstructionTable:
     return InstructionTable(tuple(text), tuple(heldout), np.stack([r[0] for r in rows]),
                             np.stack([r[1] for r in rows]), n_slots)
 
-  def case(self, choice: jax.Array) -> jax.Array:
-    """``()`` int32 case of one episode's ``choice (C,)`` (pure jnp)."""
+  def case(self, choice: jax.Array, task_id: jax.Array | int = 0) -> jax.Array:
+    """``()`` int32 row of one episode's ``choice (C,)`` (pure jnp); ``task_id`` its task in a stacked table."""
+    offset = jnp.asarray(task_id, jnp.int32) * self.rows_per_task
     if not self.n_slots:
-      return jnp.zeros((), jnp.int32)
+      return offset
     c = jnp.asarray(choice, jnp.int32).reshape(-1)
     if c.shape != (self.n_slots,):
       raise ValueError(f"choice has {c.shape[0]} slots, the instruction table {self.n_slots}")
     ok = jnp.all((c >= 0) & (c < CHOICE_VALUES))
     idx = jnp.sum(c * jnp.asarray(CHOICE_VALUES ** np.arange(self.n_slots), jnp.int32))
-    return jnp.where(ok, idx, len(self.text) - 1).astype(jnp.int32)
+    return (jnp.where(ok, idx, self.rows_per_task - 1) + offset).astype(jnp.int32)
 
   def check(self, case: np.ndarray, task) -> None:
     """Raise for an episode whose case has no text (a choice the table does not cover)."""
     bad = [int(c) for c in np.unique(case) if self.text[int(c)] is None]
     if bad:
+      subs = getattr(task, "tasks", None)
+      name = (sorted({subs[c // self.rows_per_task].name for c in bad}) if subs is not None
+              else getattr(task, "name", task))
       raise ValueError(
-          f"task {getattr(task, 'name', task)!r} drew choices the instruction table does not cover (cases {bad}; "
+          f"task {name!r} drew choices the instruction table does not cover (cases {bad}; "
           f"the table covers values 0..{CHOICE_VALUES - 1} per choice slot and the words the task can form)")
 
 
@@ -271,7 +317,7 @@ class SceneConsts:
 
 
 # ---- one episode (pure) ----------------------------------------------------------------------------
-def episode_start(env, sc: SceneConsts, table: InstructionTable, key, raw_pkey, family, severity):
+def episode_start(env, sc: SceneConsts, table: InstructionTable, key, raw_pkey, family, severity, task_id=None):
   """One episode's start (pure jnp; vmap it).
 
   Args:
@@ -280,13 +326,15 @@ def episode_start(env, sc: SceneConsts, table: InstructionTable, key, raw_pkey, 
     key: ``(2,)`` the episode's key (``experts.seed_keys`` of its seed).
     raw_pkey: ``(2,)`` ``PRNGKey`` of its perturbation seed.
     family: ``()`` int32 index into :data:`perturb.FAMILIES`; severity ``()`` float32.
+    task_id: ``()`` int32 the episode's task of a :class:`~ucag_jax.sim.tasks.TaskSwitch` env; None
+      for an env of one task.
 
   Returns:
     ``(params, qpos (nq,), ctrl (nu,) float32, cam_path (10,), setup, case ())``.
   """
   pkey = jax.random.fold_in(raw_pkey, family)  # = Perturbation(family, severity, seed).key()
   s = severity
-  params, qpos, cam_path = env.initial(key)
+  params, qpos, cam_path = env.initial(key, task_id)
   home_ctrl = jnp.asarray(env.scene.home_ctrl, jnp.float32)
   info = sc.info
 
@@ -324,7 +372,7 @@ def episode_start(env, sc: SceneConsts, table: InstructionTable, key, raw_pkey, 
   rgba = perturb_lib.perturb_background(k_colour, rm, sc.background_ids, s).geom_rgba
   geom_rgba = jnp.where(family == _F["background"], rgba, rm.geom_rgba)
 
-  case = table.case(getattr(params, "choice", jnp.zeros((0,), jnp.int32)))
+  case = table.case(getattr(params, "choice", jnp.zeros((0,), jnp.int32)), 0 if task_id is None else task_id)
   setup = EvalSetup(cam_delta=cam_delta.astype(jnp.float32), K0=K0.astype(jnp.float32), lights=lights,
                     geom_rgba=geom_rgba.astype(jnp.float32), text=jnp.asarray(table.text_bytes)[case],
                     text_mask=jnp.asarray(table.text_mask)[case], post_key=pkey)
@@ -336,8 +384,9 @@ def episode_start(env, sc: SceneConsts, table: InstructionTable, key, raw_pkey, 
 class DeviceReset:
   """An env's reset tables and its jitted batched call (:func:`for_env`).
 
-  ``fn(keys, raw_pkeys, family, severity)`` (:meth:`EpisodeSpec.device_args`)
-  returns ``(start, setup, case (B,))`` where ``start`` is the batched
+  ``fn(keys, raw_pkeys, family, severity)`` (:meth:`EpisodeSpec.device_args`;
+  on a :class:`~ucag_jax.sim.tasks.TaskSwitch` env a fifth argument, the
+  ``(B,)`` int32 task indices) returns ``(start, setup, case (B,))`` where ``start`` is the batched
   ``EnvState`` on the MJX backend and ``(params, qpos, ctrl, cam_path)`` on
   the C backend. ``batched`` is the same function un-jitted (pure; call it
   inside another jit, e.g. an episode's: ``fn`` carries compiler options,
@@ -357,15 +406,14 @@ def for_env(env) -> DeviceReset:
 
 def _build(env) -> DeviceReset:
   sc = SceneConsts.of(env)
-  if isinstance(env.task, tasks_lib.Task):  # its params: TaskParams, whose choice is all its text depends on
-    shape = tasks_lib.TaskParams(object_qpos=jax.ShapeDtypeStruct((0, 7), jnp.float32),
-                                 choice=jax.ShapeDtypeStruct((tasks_lib.MAX_CHOICES,), jnp.int32))
+  if isinstance(env.task, tasks_lib.TaskSwitch):  # one table per task, stacked: rows offset by the task
+    table = InstructionTable.stack([_table(t, lambda k, t=t: t.sample(k, env.scene)) for t in env.task.tasks])
   else:
-    shape = jax.eval_shape(env.initial, jax.random.PRNGKey(0))[0]
-  table = InstructionTable.of(env.task, shape)
+    table = _table(env.task, env.initial)
 
-  def one(key, raw_pkey, family, severity):
-    params, qpos, ctrl, cam_path, setup, case = episode_start(env, sc, table, key, raw_pkey, family, severity)
+  def one(key, raw_pkey, family, severity, task_id=None):
+    params, qpos, ctrl, cam_path, setup, case = episode_start(env, sc, table, key, raw_pkey, family, severity,
+                                                              task_id)
     if env.backend == "mjx":
       return env.reset_from_one(params, qpos, cam_path, ctrl), setup, case
     return (params, qpos, ctrl, cam_path), setup, case
@@ -376,6 +424,17 @@ def _build(env) -> DeviceReset:
   opts = {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else None
   batched = jax.vmap(one)
   return DeviceReset(sc, table, jax.jit(batched, compiler_options=opts), batched)
+
+
+def _table(task, sample) -> InstructionTable:
+  """A task's :class:`InstructionTable` (``sample(key)``: its params, for a task not of :class:`tasks.Task`)."""
+  if isinstance(task, tasks_lib.Task):  # its params: TaskParams, whose choice is all its text depends on
+    shape = tasks_lib.TaskParams(object_qpos=jax.ShapeDtypeStruct((0, 7), jnp.float32),
+                                 choice=jax.ShapeDtypeStruct((tasks_lib.MAX_CHOICES,), jnp.int32))
+  else:
+    shape = jax.eval_shape(sample, jax.random.PRNGKey(0))
+    shape = shape[0] if isinstance(shape, tuple) else shape
+  return InstructionTable.of(task, shape)
 
 
 def reset(env, spec: EpisodeSpec, instructions: Sequence[str] | None = None):
@@ -396,7 +455,15 @@ def reset(env, spec: EpisodeSpec, instructions: Sequence[str] | None = None):
   if instructions is not None and len(instructions) != B:
     raise ValueError(f"got {len(instructions)} instructions for {B} episodes")
   dr = for_env(env)
-  start, setup, case = dr.fn(*spec.device_args())
+  switch = isinstance(env.task, tasks_lib.TaskSwitch)
+  if switch != (spec.task is not None):
+    raise ValueError("an env over a TaskSwitch needs each episode's task (EpisodeSpec.with_task) and an env of one "
+                     f"task takes none; got env task {getattr(env.task, 'name', env.task)!r}, "
+                     f"spec.task {'None' if spec.task is None else 'given'}")
+  if switch and np.any(spec.task >= len(env.task.tasks)):
+    raise ValueError(f"task indices must be < {len(env.task.tasks)} (the switch's tasks {env.task.names}), "
+                     f"got {np.unique(spec.task)}")
+  start, setup, case = dr.fn(*spec.device_args(), *(() if spec.task is None else (spec.task.astype(np.int32),)))
   case = np.asarray(case)
   lang = spec.family == _F["language"]
   dr.table.check(case if instructions is None else case[lang], env.task)  # the rows that read the table
