@@ -44,13 +44,13 @@ train: $(STAMP)
 
 ## eval-mjx: closed-loop evaluation on the suites (quick by default: 1 episode per item; FULL=1: 50 episodes)
 ## CKPT= (default assets/checkpoints/reference.npz, else runs/train/stage3) SUITE=all|NAME BACKEND=c|mjx MODE=learned|analytic|oracle
-## (MODE default: what the checkpoint records, else learned)
+## (MODE default: what the checkpoint records, else learned); ONE_BATCH=1: each robot's items as one batch (one compile)
 SUITE   ?= all
 BACKEND ?=
 MODE    ?=
 .PHONY: eval-mjx
 eval-mjx: $(STAMP)
-	$(PY) -m ucag_jax.eval --suite $(SUITE) $(if $(MODE),--mode $(MODE)) $(if $(CKPT),--ckpt $(CKPT)) $(if $(BACKEND),--backend $(BACKEND)) $(if $(FULL),--full) $(ARGS)
+	$(PY) -m ucag_jax.eval --suite $(SUITE) $(if $(MODE),--mode $(MODE)) $(if $(CKPT),--ckpt $(CKPT)) $(if $(BACKEND),--backend $(BACKEND)) $(if $(FULL),--full) $(if $(ONE_BATCH),--one-batch) $(ARGS)
 
 ## bench: the benchmarks under experiments/ (each prints a table)
 bench: $(STAMP)

@@ -197,3 +197,20 @@ def test_one_batch_equals_per_item_mjx(tiny_policy):
   items = [_item("pick_cube"), _item("stack_cubes", "noise")]
   res = batch.evaluate_suite(env, tiny_policy, items, 2, max_steps=[10, 5], chunk_size=2, n_video=2)
   _compare(items, res, _per_item(items, [10, 5], tiny_policy, 2, backend="mjx"), atol_p1=1e-5, exact_rgb=False)
+
+
+def test_cli_one_batch_rows_equal_the_per_item_rows(tmp_path):
+  """``python -m ucag_jax.eval --one-batch``: the per-item run's rows (oracle, two suites of panda)."""
+  from ucag_jax.eval import __main__ as cli
+  from ucag_jax.eval import report
+  common = ["--mode", "oracle", "--suite", "single_arm,human_only", "--tasks", "pick_cube,pick_bread",
+            "--episodes", "2", "--max-steps", "3", "--videos", "1", "--image-size", str(SIZE), "--backend", "c"]
+  assert cli.main(common + ["--out", str(tmp_path / "items")]) == 0
+  assert cli.main(common + ["--one-batch", "--chunk", "3", "--out", str(tmp_path / "one")]) == 0
+  a, _ = report.read_rows(str(tmp_path / "items"))
+  b, meta = report.read_rows(str(tmp_path / "one"))
+  key = lambda r: (r.suite, r.embodiment, r.task, r.family, r.successes, r.final_successes, r.episodes)  # noqa: E731
+  assert [key(r) for r in a] == [key(r) for r in b] and len(a) == 2 and "batching" in meta
+  assert sorted(p.name for p in (tmp_path / "one").glob("*.mp4")) == sorted(p.name for p in (tmp_path / "items").glob("*.mp4"))
+  with pytest.raises(SystemExit, match="--claims"):
+    cli.main(common + ["--one-batch", "--part", "0/2", "--claims", str(tmp_path / "c")])

@@ -4,8 +4,16 @@
 
   python -m ucag_jax.eval [--ckpt PATH] [--suite all|NAME[,NAME]] [--backend c|mjx] [--full]
       [--episodes N] [--mode learned|analytic|oracle] [--k 5] [--max-steps N] [--videos 1] [--out DIR]
-      [--part I/N [--claims DIR]]
+      [--part I/N [--claims DIR]] [--one-batch [--chunk N]]
   python -m ucag_jax.eval --merge DIR [DIR ...] [--out DIR]
+
+``--one-batch`` runs all chosen items of one embodiment (every suite of that robot) as one batch
+(:func:`ucag_jax.eval.batch.evaluate_suite`): the task, the perturbation and the step limit are
+per-episode data, so the reset, the observation and (MJX) the episode compile once per embodiment,
+in chunks of ``--chunk`` episodes; the success counts are the per-item path's for the same seeds.
+A row's ``seconds`` is then its share (by episodes) of its embodiment's wall time. With
+``JAX_COMPILATION_CACHE_DIR`` set (``make eval-mjx`` sets it) a repeat run loads the compiled
+programs instead of compiling them.
 
 ``--part I/N`` evaluates the I-th of N contiguous blocks of the items (0-based), so N processes
 (on several GPUs or CPU sets) share a run; ``--merge`` joins their ``rows.json``
@@ -73,6 +81,10 @@ def main(argv=None) -> int:
   ap.add_argument("--claims", default=None, metavar="DIR",
                   help="with --part: a directory shared by the N processes; each takes over unstarted items of "
                        "the others once its block is done")
+  ap.add_argument("--one-batch", action="store_true",
+                  help="every item of one embodiment as one batch (one compile per embodiment; see above)")
+  ap.add_argument("--chunk", type=int, default=None, help="--one-batch: episodes per compiled call "
+                  "(default batch.DEFAULT_CHUNK)")
   ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                   help="join finished runs' rows.json into one report (no evaluation)")
   a = ap.parse_args(argv)
@@ -81,6 +93,11 @@ def main(argv=None) -> int:
   part = parse_part(a.part) if a.part else (0, 1)
   if a.claims and not a.part:
     raise SystemExit("--claims needs --part I/N (it shares the items of N processes)")
+  if a.one_batch and a.claims:
+    raise SystemExit("--one-batch runs each embodiment's items as one batch; --claims hands out single items: "
+                     "use --part I/N alone")
+  if a.chunk is not None and (not a.one_batch or a.chunk < 1):
+    raise SystemExit("--chunk N (N >= 1) goes with --one-batch")
 
   from tqdm import tqdm  # noqa: PLC0415
   from ucag_jax.eval import policies, report, suites  # noqa: PLC0415
@@ -131,7 +148,10 @@ def main(argv=None) -> int:
           1 if a.mode == "oracle" else a.k, "image size": size}
   env_cache, pol_cache, rows = {}, {}, []
   bar = tqdm(total=n_own * n_ep, unit="ep", dynamic_ncols=True)
-  for k, (suite_name, item) in enumerate(work):
+  if a.one_batch:
+    meta["batching"] = "one batch per embodiment (--one-batch)"
+    _evaluate_one_batch(a, work, params, cfg, backend, size, n_ep, max_steps, out, rows, meta, bar)
+  for k, (suite_name, item) in enumerate(() if a.one_batch else work):  # item by item
     key = _file_key(suite_name, item)
     done_mark = os.path.join(a.claims, key + ".done") if a.claims else None
     if done_mark and os.path.exists(done_mark):  # another part evaluated it
@@ -179,11 +199,42 @@ def _evaluate_item(a, suite_name, item, env_cache, pol_cache, params, cfg, backe
   rows.append(report.Row(suite_name, item.embodiment, item.task, item.family, int(res.success.sum()), n_ep,
                          int(res.final_success.sum()), time.time() - t0))
   report.write_rows(out, rows, meta)  # an interrupted run keeps the items it finished
+  _write_videos(a, out, suite_name, item, res, env, n_ep)
+  bar.update(n_ep)
+
+
+def _write_videos(a, out, suite_name, item, res, env, n_ep):
+  from ucag_jax.eval import report  # noqa: PLC0415
   for b in range(min(a.videos, n_ep)):
     name = f"{_file_key(suite_name, item)}_ep{b}.mp4"
     report.write_video(os.path.join(out, name), res.video, b, res.fps, env.robot.arm_valid,
                        f"{item.task} {'ok' if res.success[b] else 'fail'}")
-  bar.update(n_ep)
+
+
+def _evaluate_one_batch(a, work, params, cfg, backend, size, n_ep, max_steps, out, rows, meta, bar):
+  """``--one-batch``: each embodiment's items of ``work`` in one :func:`batch.evaluate_suite` call; ``rows`` in
+  ``work``'s order (``rows.json`` rewritten after each embodiment)."""
+  from ucag_jax.eval import batch, policies, report  # noqa: PLC0415
+  learned = None if a.mode == "oracle" else policies.LearnedPolicy(params, cfg, a.mode, k=a.k)
+  groups: dict[str, list[int]] = {}
+  for n, (_, item) in enumerate(work):
+    groups.setdefault(item.embodiment, []).append(n)
+  done: dict[int, report.Row] = {}
+  for emb, idx in groups.items():
+    env = batch.suite_env(emb, backend=backend, image_size=size)
+    pol = batch.SwitchOracle(env) if learned is None else learned
+    bar.set_description(f"{emb}: {len(idx)} items in one batch")
+    t0 = time.time()
+    results = batch.evaluate_suite(env, pol, [work[n][1] for n in idx], n_ep, max_steps=max_steps,
+                                   chunk_size=a.chunk or batch.DEFAULT_CHUNK, n_video=a.videos, progress=bar.update)
+    share = (time.time() - t0) / len(idx)  # every item has n_ep episodes
+    for n, res in zip(idx, results):
+      suite_name, item = work[n]
+      done[n] = report.Row(suite_name, item.embodiment, item.task, item.family, int(res.success.sum()), n_ep,
+                           int(res.final_success.sum()), share)
+      _write_videos(a, out, suite_name, item, res, env, n_ep)
+    rows[:] = [done[n] for n in sorted(done)]
+    report.write_rows(out, rows, meta)  # an interrupted run keeps the embodiments it finished
 
 
 def parse_part(text: str) -> tuple[int, int]:
