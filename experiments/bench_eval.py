@@ -8,6 +8,15 @@ of each batch size is a warm-up (compile) and is not timed. Columns: ``env steps
 whole ``rollout.evaluate`` call (host-side reset and setup included); ``reset s`` is that host
 setup (``rollout.start``) timed on its own afterwards, and ``loop env steps/s`` the closed loop
 without it (what a longer episode approaches).
+
+  python experiments/bench_eval.py --suite-compare single_arm,perturb [--episodes 2] [--steps 10] [--items N]
+
+compares, on the same items and seeds, the per-item path (``rollout.evaluate`` per item) with one batch
+per embodiment (``batch.evaluate_suite``, ``--chunk`` episodes per call): XLA compiles counted
+(``/jax/core/compile/backend_compile_duration`` events) and their seconds, wall seconds (the first run
+of each path in this process, compiles included: what a fresh process pays; with
+``JAX_COMPILATION_CACHE_DIR`` set a second process loads them instead), and the success counts, which
+must agree.
 """
 
 import argparse
@@ -15,7 +24,8 @@ import time
 
 import jax
 
-from ucag_jax.eval import policies, rollout
+from ucag_jax.eval import batch as batch_lib
+from ucag_jax.eval import policies, rollout, suites
 from ucag_jax.policy import config, model
 from ucag_jax.sim import envs, tasks
 
@@ -29,8 +39,15 @@ def main():
   ap.add_argument("--k", type=int, default=5)
   ap.add_argument("--config", default="tiny", help="policy preset (fresh weights): tiny | base")
   ap.add_argument("--set", nargs="*", default=[], help="PolicyConfig overrides key=value (e.g. prior=analytic)")
+  ap.add_argument("--suite-compare", default=None, metavar="SUITES",
+                  help="per-item vs one batch per embodiment on these suites (see the module docstring)")
+  ap.add_argument("--episodes", type=int, default=2, help="--suite-compare: episodes per item")
+  ap.add_argument("--items", type=int, default=None, help="--suite-compare: only the first N items")
+  ap.add_argument("--chunk", type=int, default=batch_lib.DEFAULT_CHUNK, help="--suite-compare: episodes per call")
   a = ap.parse_args()
   backend = a.backend or envs.default_backend()
+  if a.suite_compare:
+    return suite_compare(a, backend)
   batches = [int(b) for b in (a.batches or ("1,4,16" if backend == "c" else "256,1024")).split(",")]
   cfg = config.get_config(a.config, image_size=a.size, **config.parse_overrides(a.set))
   params = model.init_policy(jax.random.PRNGKey(0), cfg)
@@ -52,6 +69,61 @@ def main():
     t_reset = time.perf_counter() - t0
     loop_sps = B * a.steps / max(dt - t_reset, 1e-9)
     print(f"| {B} | {sps:.1f} | {3600 * sps / ep_len:.0f} | {t_reset:.1f} | {loop_sps:.1f} |", flush=True)
+
+
+
+class _Compiles:
+  """Counts XLA compiles and their seconds while active (a ``jax.monitoring`` listener)."""
+
+  def __init__(self):
+    self.n, self.s, self.on = 0, 0.0, False
+    jax.monitoring.register_event_duration_secs_listener(self._event)
+
+  def _event(self, event, secs, **_):
+    if self.on and event == "/jax/core/compile/backend_compile_duration":
+      self.n, self.s = self.n + 1, self.s + secs
+
+  def start(self):
+    self.n, self.s, self.on = 0, 0.0, True
+    return self
+
+
+def suite_compare(a, backend):
+  """Per-item vs one batch per embodiment on the same items: compiles, wall, success counts."""
+  cfg = config.get_config(a.config, image_size=a.size, **config.parse_overrides(a.set))
+  pol = policies.LearnedPolicy(model.init_policy(jax.random.PRNGKey(0), cfg), cfg, "learned", k=a.k)
+  items = [i for s in suites.resolve(a.suite_compare) for i in s.items][:a.items]
+  n_emb = len(batch_lib.by_embodiment(items))
+  print(f"backend {backend}, device {jax.devices()[0].device_kind}, {a.config} policy, {a.size}px, k={a.k}, "
+        f"suites {a.suite_compare}: {len(items)} items on {n_emb} embodiment(s) x {a.episodes} episodes, "
+        f"{a.steps} steps, chunk {a.chunk}")
+  print("| path | calls | XLA compiles | compile s | wall s | successes |\n|---|---:|---:|---:|---:|---:|")
+  counter = _Compiles()
+  counter.start()
+  t0 = time.perf_counter()
+  per = []
+  for it in items:
+    env = envs.Env(it.embodiment, tasks.get_task(it.task), backend=backend, image_size=a.size)
+    per.append(rollout.evaluate(env, pol, it.seeds(a.episodes), perturbation=it.perturbation, max_steps=a.steps))
+  wall = time.perf_counter() - t0
+  per_ok = [int(r.success.sum()) for r in per]
+  print(f"| per item | {len(items)} | {counter.n} | {counter.s:.1f} | {wall:.1f} | {sum(per_ok)} |", flush=True)
+  counter.start()
+  t0 = time.perf_counter()
+  one_ok, calls = [0] * len(items), 0
+  groups: dict = {}
+  for n, it in enumerate(items):
+    groups.setdefault(it.embodiment, []).append(n)
+  for emb, idx in groups.items():
+    env = batch_lib.suite_env(emb, backend=backend, image_size=a.size)
+    res = batch_lib.evaluate_suite(env, pol, [items[n] for n in idx], a.episodes, max_steps=a.steps,
+                                   chunk_size=a.chunk)
+    for n, r in zip(idx, res):
+      one_ok[n] = int(r.success.sum())
+    calls += len(batch_lib.chunks(len(idx) * a.episodes, a.chunk))
+  wall = time.perf_counter() - t0
+  print(f"| one batch per embodiment | {calls} | {counter.n} | {counter.s:.1f} | {wall:.1f} | {sum(one_ok)} |")
+  print(f"success counts per item equal: {per_ok == one_ok}")
 
 
 if __name__ == "__main__":
