@@ -176,7 +176,6 @@ def test_one_batch_refuses_bad_input(suite_env, tiny_policy):
     batch.evaluate_suite(suite_env, tiny_policy, [_item("pick_cube")], 0)
 
 
-@pytest.mark.slow  # ~2 min on 2 cores: the oracle plans and steps at every control step
 def test_one_batch_oracle_equals_per_item_with_successes(suite_env):
   """The scripted expert over a switch: the same successes (some) and first-success steps as per item."""
   items = [_item("pick_cube"), _item("pick_cube", base_seed=0), _item("place_cube_on_plate", "noise")]

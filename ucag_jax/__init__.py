@@ -22,7 +22,8 @@ Subpackages (imported on demand; each lists its own public surface):
 * ``ucag_jax.policy`` — ``get_config``, ``init_policy``, ``policy_apply``, ``predict``.
 * ``ucag_jax.train`` — ``losses``, ``optim``, ``checkpoint``, ``loop``, ``stages``
   (``python -m ucag_jax.train``).
-* ``ucag_jax.eval`` — ``suites``, ``rollout``, ``policies``, ``report``
+* ``ucag_jax.eval`` — ``suites``, ``rollout``, ``batch`` (a suite as one batch per
+  embodiment), ``policies``, ``report``
   (``python -m ucag_jax.eval``).
 
 Shape legend: B batch, E embodiment, H horizon, K views, J joints, S sites,

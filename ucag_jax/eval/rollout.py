@@ -32,6 +32,9 @@ rendering, ``noise`` the rendered image, ``layout`` the initial object poses
 (and the task parameters that record them). The reset (:func:`start`) runs on
 the device, one jitted call per env for a whole batch (:mod:`ucag_jax.eval.reset`).
 
+This is the per-item path (the oracle of :mod:`ucag_jax.eval.batch`, which runs
+every item of one embodiment as one batch: one compile per embodiment).
+
 Shapes: B environments, K views, S image side, H horizon, k executed steps.
 """
 
