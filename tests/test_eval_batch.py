@@ -210,6 +210,7 @@ def test_cli_one_batch_rows_equal_the_per_item_rows(tmp_path):
   b, meta = report.read_rows(str(tmp_path / "one"))
   key = lambda r: (r.suite, r.embodiment, r.task, r.family, r.successes, r.final_successes, r.episodes)  # noqa: E731
   assert [key(r) for r in a] == [key(r) for r in b] and len(a) == 2 and "batching" in meta
-  assert sorted(p.name for p in (tmp_path / "one").glob("*.mp4")) == sorted(p.name for p in (tmp_path / "items").glob("*.mp4"))
+  videos = {d: sorted(p.name for p in (tmp_path / d).glob("*.mp4")) for d in ("items", "one")}
+  assert videos["one"] == videos["items"] and videos["one"]
   with pytest.raises(SystemExit, match="--claims"):
     cli.main(common + ["--one-batch", "--part", "0/2", "--claims", str(tmp_path / "c")])
