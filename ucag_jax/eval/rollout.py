@@ -43,6 +43,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import time
 import types
 
 import jax
@@ -168,6 +169,22 @@ def shard_envs(tree, n_envs: int, devices=None):
   return jax.device_put(tree, sh)
 
 
+class _Clock:
+  """Wall seconds per phase into ``timings`` (a dict), each phase ended by ``block_until_ready``; a no-op
+  without one."""
+
+  def __init__(self, timings: dict | None):
+    self.timings, self.t = timings, time.perf_counter()
+
+  def lap(self, name: str, results) -> None:
+    if self.timings is None:
+      return
+    jax.block_until_ready(results)
+    now = time.perf_counter()
+    self.timings[name] = self.timings.get(name, 0.0) + now - self.t
+    self.t = now
+
+
 def _cached(key, make):
   """Jitted functions per (env, policy, post-render spec): one compile per env, not per batch."""
   if key not in _CACHE:
@@ -176,7 +193,7 @@ def _cached(key, make):
 
 
 def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = None, n_video: int = 0,
-             progress=None, devices=None) -> EpisodeResults:
+             progress=None, devices=None, timings: dict | None = None) -> EpisodeResults:
   """Run the closed loop for a batch of episodes (module docstring).
 
   Args:
@@ -189,6 +206,10 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
     n_video: record the first ``n_video`` episodes at each re-planning point.
     progress: optional callable ``(steps_done)`` called on the C backend.
     devices: the devices the environments are split over (default: every device).
+    timings: a dict to fill with wall seconds per phase, each ended by ``block_until_ready`` on its
+      results: ``reset`` (:func:`start`), ``setup`` (sharding, the first observation,
+      ``policy.init``) and ``loop`` (every re-planning point, to the host-side success arrays);
+      None (default): no blocking between phases.
   """
   seeds = np.asarray(seeds, np.int64)
   B = len(seeds)
@@ -196,22 +217,21 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
   k = int(policy.k)
   max_steps = int(max_steps or families.get(env.task.family).max_steps)
   n_plan = math.ceil(max_steps / k)
+  clock = _Clock(timings)
   state, setup, texts = start(env, seeds, perturbation)
+  clock.lap("reset", (state, setup))
   shard = functools.partial(shard_envs, n_envs=B, devices=devices)
   setup = shard(setup)
   post = post_spec(env, perturbation)
-  obs_fn = jax.vmap(lambda s, *a: observe_one(env, s, post, *a))
-  # observe_one reads only the scene (robot, cameras, render model), not the task: one compile per
-  # embodiment and post-render spec serves every task of that scene.
-  observe = _cached(("obs", env.scene.embodiment, env.image_size, env.backend, post), lambda: jax.jit(obs_fn))
+  observe = observe_fn(env, post)
   obs0 = observe(setup, *shard(tuple(jnp.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state))))))
   ctx = policy.init(env, state, obs0, setup)
   first = np.full(B, -1, np.int64)
+  clock.lap("setup", (setup, ctx))
   if env.backend == "mjx":
-    state, ever, final, first, vid = _mjx_loop(env, policy, ctx, shard(state), setup, obs_fn, n_plan, k, n_video,
-                                               post)
+    state, ever, final, first, vid = _mjx_loop(env, policy, ctx, shard(state), setup, n_plan, k, n_video, post)
   else:
-    act = _cached(("act", id(policy)), lambda: jax.jit(policy.act))  # retraces per embodiment only
+    act = act_fn(policy)
     frames = []
     for i in range(n_plan):
       obs = observe(setup, *shard(tuple(np.asarray(x) for x in ((state.qpos,) + tuple(env.poses(state))))))
@@ -227,14 +247,33 @@ def evaluate(env, policy, seeds, *, perturbation=None, max_steps: int | None = N
         progress(k)
     ever, final = np.asarray(state.ever_success, bool), np.asarray(state.success, bool)
     vid = jax.tree_util.tree_map(lambda *xs: np.stack(xs, 1), *frames) if frames else None
+  clock.lap("loop", (ever, final, first))
   return EpisodeResults(seeds=seeds, success=np.asarray(ever, bool), final_success=np.asarray(final, bool),
                         first_success_step=np.asarray(first), n_steps=n_plan * k, instructions=texts,
                         video=vid, fps=envs_lib.CONTROL_HZ / k)
 
 
-def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video, post):
-  """The MJX episode: one jitted ``lax.scan`` over re-planning points (compiled once per env, policy,
-  post-render spec, length and video count; state, setup and the policy's context are arguments)."""
+def observe_fn(env, post=None):
+  """The jitted batched observation ``(setup, qpos (B, nq), *env.poses(state)) -> Obs`` under the per-episode
+  :class:`EvalSetup` and the post-render spec ``post`` (:func:`post_spec`).
+
+  :func:`observe_one` reads only the scene (robot, cameras, render model), not the task: one compile per
+  embodiment, image size, backend and post-render spec serves every task of that scene.
+  """
+  return _cached(("obs", env.scene.embodiment, env.image_size, env.backend, post),
+                 lambda: jax.jit(jax.vmap(lambda s, *a: observe_one(env, s, post, *a))))
+
+
+def act_fn(policy):
+  """C backend: the policy's jitted ``act`` that :func:`evaluate` calls (retraces per embodiment only)."""
+  return _cached(("act", id(policy)), lambda: jax.jit(policy.act))
+
+
+def episode_fn(env, policy, post, n_plan: int, k: int, n_video: int = 0):
+  """MJX: the jitted episode ``(state, setup, ctx) -> ((state, first (B,)), video)`` that :func:`evaluate`
+  runs: ``n_plan`` re-planning points of ``k`` steps (compiled once per env, policy, post-render spec,
+  length and video count; lower and compile it ahead to time the compile apart)."""
+  obs_fn = jax.vmap(lambda s, *a: observe_one(env, s, post, *a))
   step = jax.vmap(env.step_one)
 
   def episode(state, setup_, ctx_):
@@ -255,8 +294,12 @@ def _mjx_loop(env, policy, ctx, state, setup, obs_fn, n_plan, k, n_video, post):
     first = jnp.full(state.step.shape, -1, jnp.int32)
     return jax.lax.scan(plan, (state, first), jnp.arange(n_plan, dtype=jnp.int32))
 
-  run = _cached(("mjx", id(env), id(policy), post, n_plan, k, n_video), lambda: jax.jit(episode))
-  (state, first), vid = run(state, setup, ctx)
+  return _cached(("mjx", id(env), id(policy), post, n_plan, k, n_video), lambda: jax.jit(episode))
+
+
+def _mjx_loop(env, policy, ctx, state, setup, n_plan, k, n_video, post):
+  """The MJX episode (:func:`episode_fn`) run, its results on the host."""
+  (state, first), vid = episode_fn(env, policy, post, n_plan, k, n_video)(state, setup, ctx)
   if vid is not None:
     vid = jax.tree_util.tree_map(lambda x: np.swapaxes(np.asarray(x), 0, 1), vid)
   return state, np.asarray(state.ever_success), np.asarray(state.success), np.asarray(first), vid
