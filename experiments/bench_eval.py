@@ -17,6 +17,32 @@ per embodiment (``batch.evaluate_suite``, ``--chunk`` episodes per call): XLA co
 of each path in this process, compiles included: what a fresh process pays; with
 ``JAX_COMPILATION_CACHE_DIR`` set a second process loads them instead), and the success counts, which
 must agree.
+
+  python experiments/bench_eval.py --breakdown [--backend mjx] [--batches 4096,16384] [--json out.json]
+  python experiments/bench_eval.py --gpu-defaults [--json out.json]     # the GPU run, under ~8 min
+  python experiments/bench_eval.py --breakdown --backend c --batches 2 --size 16 --config tiny \
+      --max-steps 10 --c-procs 2 --c-batch 2 --c-seconds 10                # a CPU smoke run, < 3 min
+
+times apart, for each batch size B, on full-length episodes (the task's ``max_steps``; ``--max-steps``
+shortens them for a smoke run and the output says so), each piece compiled ahead (lower + compile,
+reported apart) and timed warm to ``block_until_ready``: the reset (``rollout.start``: the device
+reset of B episodes and its host part), render (the batched observation of B envs, every view),
+policy (``act`` on B observations), physics (k control steps of B envs, ``N_SUBSTEPS`` physics
+substeps each) and, on MJX, the episode's compile; then one ``rollout.evaluate`` call end to end,
+its reset, setup and loop timed inside it (``timings=``), with the XLA compiles it triggered counted
+(0 when the ahead-of-time compiles served it). Per component: its seconds per episode, its share of
+the end-to-end time, its own throughput, and the env steps/s it alone would allow (the ceiling it
+sets; share = end-to-end rate / that ceiling). The baseline in the same run: the C backend on every
+core of this host (``--c-procs``, default one process per core, each pinned to its core with one
+XLA thread and one MuJoCo thread, ``--c-batch`` episodes per call), every process running
+full-length episodes end to end (reset included) after a warm-up, until ``--c-seconds`` have
+passed: env steps/s and episodes/hour of all of them together (total steps / wall from the common
+start to the last finish). ``--budget-s`` bounds the whole run: a batch size, or its end-to-end
+call, is skipped (and the table says so) when what is left would not cover it, keeping the C
+baseline's share. With ``JAX_COMPILATION_CACHE_DIR`` set a second run loads the compiles. The
+end-to-end call is the compiled episode's first run (a warm run first would cost a second full
+episode). On a CPU use ``--backend c``: MJX there compiles for minutes (~8 min in all at B = 2 on the
+loaded 2-core CPU).
 """
 
 import argparse
@@ -24,6 +50,8 @@ import time
 
 import jax
 
+import _timing
+import _eval_breakdown as breakdown_lib
 from ucag_jax.eval import batch as batch_lib
 from ucag_jax.eval import policies, rollout, suites
 from ucag_jax.policy import config, model
@@ -44,8 +72,15 @@ def main():
   ap.add_argument("--episodes", type=int, default=2, help="--suite-compare: episodes per item")
   ap.add_argument("--items", type=int, default=None, help="--suite-compare: only the first N items")
   ap.add_argument("--chunk", type=int, default=batch_lib.DEFAULT_CHUNK, help="--suite-compare: episodes per call")
+  breakdown_lib.add_args(ap)
   a = ap.parse_args()
+  if a.c_worker:
+    return breakdown_lib.c_worker(a.c_worker)
+  if a.gpu_defaults:
+    breakdown_lib.apply_gpu_defaults(a, ap)
   backend = a.backend or envs.default_backend()
+  if a.breakdown:
+    return breakdown_lib.run(a, backend)
   if a.suite_compare:
     return suite_compare(a, backend)
   batches = [int(b) for b in (a.batches or ("1,4,16" if backend == "c" else "256,1024")).split(",")]
@@ -72,22 +107,6 @@ def main():
 
 
 
-class _Compiles:
-  """Counts XLA compiles and their seconds while active (a ``jax.monitoring`` listener)."""
-
-  def __init__(self):
-    self.n, self.s, self.on = 0, 0.0, False
-    jax.monitoring.register_event_duration_secs_listener(self._event)
-
-  def _event(self, event, secs, **_):
-    if self.on and event == "/jax/core/compile/backend_compile_duration":
-      self.n, self.s = self.n + 1, self.s + secs
-
-  def start(self):
-    self.n, self.s, self.on = 0, 0.0, True
-    return self
-
-
 def suite_compare(a, backend):
   """Per-item vs one batch per embodiment on the same items: compiles, wall, success counts."""
   cfg = config.get_config(a.config, image_size=a.size, **config.parse_overrides(a.set))
@@ -98,7 +117,7 @@ def suite_compare(a, backend):
         f"suites {a.suite_compare}: {len(items)} items on {n_emb} embodiment(s) x {a.episodes} episodes, "
         f"{a.steps} steps, chunk {a.chunk}")
   print("| path | calls | XLA compiles | compile s | wall s | successes |\n|---|---:|---:|---:|---:|---:|")
-  counter = _Compiles()
+  counter = _timing.Compiles()
   counter.start()
   t0 = time.perf_counter()
   per = []
