@@ -217,16 +217,20 @@ def c_baseline(a, n_steps: int) -> dict:
              PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
                                                       if p]))
   env.pop("CUDA_VISIBLE_DEVICES", None)
+  # Process 0 compiles first into a persistent compilation cache; the others then load its programs
+  # (same shapes and flags) instead of all compiling at once on the same cores.
+  cache = tempfile.TemporaryDirectory(prefix="bench_eval_c_cache_")
+  env.setdefault("JAX_COMPILATION_CACHE_DIR", cache.name)
+  env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
   procs, logs = [], []
-  t0 = time.perf_counter()
-  for i in range(P):
+
+  def launch(i):
     spec = dict(index=i, cpu=cpus[i % len(cpus)] if P <= len(cpus) else None, embodiment=a.embodiment, task=a.task,
                 size=a.size, config=a.config, set=list(a.set), k=a.k, batch=a.c_batch, n_steps=n_steps)
-    log = tempfile.TemporaryFile(mode="w+")
+    logs.append(tempfile.TemporaryFile(mode="w+"))
     procs.append(subprocess.Popen([sys.executable, str(pathlib.Path(__file__).with_name("bench_eval.py")),
                                    "--c-worker", json.dumps(spec)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                  stderr=log, text=True, env=env))
-    logs.append(log)
+                                  stderr=logs[-1], text=True, env=env))
 
   def line(i, tag):
     for ln in procs[i].stdout:
@@ -236,7 +240,12 @@ def c_baseline(a, n_steps: int) -> dict:
     logs[i].seek(0)
     raise RuntimeError(f"C worker {i} exited ({procs[i].returncode}) before {tag}:\n{logs[i].read()[-3000:]}")
 
-  warm = [line(i, "READY")["warm_s"] for i in range(P)]
+  t0 = time.perf_counter()
+  launch(0)
+  warm = [line(0, "READY")["warm_s"]]
+  for i in range(1, P):
+    launch(i)
+  warm += [line(i, "READY")["warm_s"] for i in range(1, P)]
   warm_wall = time.perf_counter() - t0
   deadline = time.time() + a.c_seconds
   for p in procs:
@@ -245,8 +254,9 @@ def c_baseline(a, n_steps: int) -> dict:
   done = [line(i, "DONE") for i in range(P)]
   for p in procs:
     p.wait()
+  cache.cleanup()
   out = c_summary(done)
-  out.update(batch_per_proc=a.c_batch, warm_wall_s=warm_wall, warm_s_max=max(warm), cores=len(cpus),
+  out.update(batch_per_proc=a.c_batch, warm_wall_s=warm_wall, warm_s=warm, cores=len(cpus),
              rounds=[d["rounds"] for d in done])
   return out
 
@@ -378,7 +388,9 @@ def print_summary(results) -> None:
   if c is not None and "failed" not in c:
     print(f"| C backend, {c['procs']} processes x {c['batch_per_proc']} envs (1 core, 1 XLA thread each) | CPU, "
           f"{c['cores']} cores | {c['procs'] * c['batch_per_proc']:,} | {c['env_steps_per_s']:,.0f} | "
-          f"{c['episodes_per_hour']:,.0f} | — | (in the end-to-end) | warm-up {c['warm_wall_s']:.0f} s wall |")
+          f"{c['episodes_per_hour']:,.0f} | — | (in the end-to-end) | warm-up {c['warm_wall_s']:.0f} s wall "
+          f"(process 0 {c['warm_s'][0]:.0f} s compiling, the others {max(c['warm_s'][1:], default=0):.0f} s at most "
+          "from its cache) |")
     print(f"\nC baseline: {c['episodes']} {'full ' if h['full_length'] else 'shortened '}episodes ({c['env_steps']:,} env steps) in {c['wall_s']:.1f} s from the "
           f"common start to the last finish; rounds per process {c['rounds']}; successes {c['successes']}.")
   elif c is not None:
