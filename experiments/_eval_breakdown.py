@@ -36,7 +36,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: What ``--gpu-defaults`` sets (one H100/H200 of a 16-core host, under ~8 min in one call).
 GPU_DEFAULTS = dict(backend="mjx", batches="4096,16384", config="base", size=64, c_batch=8, c_seconds=45.0,
                     budget_s=480.0)
-C_WARM_RESERVE_S = 75.0  # kept for the C baseline's warm-up (its compiles) when --budget-s is set
 C_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
@@ -312,8 +311,7 @@ def run(a, backend):
   dev = jax.devices()[0]
   cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
   c_on = a.c_procs != 0
-  reserve = (a.c_seconds + C_WARM_RESERVE_S) if c_on else 0.0
-  deadline = None if a.budget_s is None else t_start + a.budget_s - reserve
+  deadline = None if a.budget_s is None else t_start + a.budget_s
   head = dict(backend=backend, device=f"{dev.device_kind} ({dev.platform})", jax=jax.__version__, cpus=cpus,
               host=platform.processor() or platform.machine(), policy=a.config, set=list(a.set), size=a.size,
               views=views, k=k, n_steps=n_steps, n_plan=n_plan, full_length=full, task=f"{a.embodiment}/{a.task}",
@@ -328,6 +326,17 @@ def run(a, backend):
     if a.json:
       pathlib.Path(a.json).write_text(json.dumps(results, indent=1))
 
+  if c_on:  # first: the baseline is in every run, and the budget's rest goes to the batch sizes
+    print(f"\nC baseline: {a.c_procs or cpus} processes x {a.c_batch} episodes, {a.c_seconds:.0f} s ...", flush=True)
+    try:
+      results["c"] = c_baseline(a, n_steps)
+      c = results["c"]
+      print(f"C baseline: {c['env_steps_per_s']:,.0f} env steps/s, {c['episodes_per_hour']:,.0f} episodes/hour "
+            f"({c['procs']} processes, warm-up {c['warm_wall_s']:.0f} s)", flush=True)
+    except Exception as e:
+      results["c"] = dict(failed=f"{type(e).__name__}: {str(e)[-2000:]}")
+      print(f"C baseline failed: {results['c']['failed']}")
+    save()
   for B in batches:
     if deadline is not None and results["batches"] and time.perf_counter() + _last_cost(results) > deadline:
       print(f"\n#### B = {B:,}: skipped, the budget would not cover it (~{_last_cost(results):.0f} s)")
@@ -346,13 +355,6 @@ def run(a, backend):
     results["batches"].append(r)
     print_batch(r, k, n_plan, views)
     save()
-  if c_on:
-    print(f"\nC baseline: {a.c_procs or cpus} processes x {a.c_batch} episodes, {a.c_seconds:.0f} s ...", flush=True)
-    try:
-      results["c"] = c_baseline(a, n_steps)
-    except Exception as e:
-      results["c"] = dict(failed=f"{type(e).__name__}: {str(e)[-2000:]}")
-      print(f"C baseline failed: {results['c']['failed']}")
   head["wall_s"] = time.perf_counter() - t_start
   head["load_average_end"] = os.getloadavg()[0]
   print_summary(results)

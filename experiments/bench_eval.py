@@ -37,9 +37,9 @@ core of this host (``--c-procs``, default one process per core, each pinned to i
 XLA thread and one MuJoCo thread, ``--c-batch`` episodes per call), every process running
 full-length episodes end to end (reset included) after a warm-up, until ``--c-seconds`` have
 passed: env steps/s and episodes/hour of all of them together (total steps / wall from the common
-start to the last finish). ``--budget-s`` bounds the whole run: a batch size, or its end-to-end
-call, is skipped (and the table says so) when what is left would not cover it, keeping the C
-baseline's share. With ``JAX_COMPILATION_CACHE_DIR`` set a second run loads the compiles. The
+start to the last finish); it runs first, so every run has it. ``--budget-s`` bounds the whole run:
+a batch size, or its end-to-end call, is skipped (and the table says so) when what is left would not
+cover it. With ``JAX_COMPILATION_CACHE_DIR`` set a second run loads the compiles. The
 end-to-end call is the compiled episode's first run (a warm run first would cost a second full
 episode). On a CPU use ``--backend c``: MJX there compiles for minutes (~8 min in all at B = 2 on the
 loaded 2-core CPU).
