@@ -150,6 +150,7 @@ def measure(env, pol, B: int, n_plan: int, min_time: float, deadline: float | No
     phys, st = jax.jit(chunk_steps), shard(state)
     _, comp["physics"] = _timing.compile_seconds(phys, st, chunk, mask)
     t["physics"] = _timing.seconds_per_call(lambda: phys(st, chunk, mask).qpos, min_time=min_time)
+    del st
     run = rollout.episode_fn(env, pol, None, n_plan, k, 0)
     _, comp["episode"] = _timing.compile_seconds(run, shard(state), setup, ctx)
   else:  # C: the host loop of k env.step calls (mujoco.rollout, threaded), as evaluate runs them
@@ -163,7 +164,7 @@ def measure(env, pol, B: int, n_plan: int, min_time: float, deadline: float | No
 
     comp["physics"] = 0.0  # nothing ahead to compile (its success check compiles on the warm call)
     t["physics"] = _timing.seconds_per_call(c_steps, min_time=min_time)
-  del state, setup, obs, ctx
+  del state, setup, obs, ctx, obs_args, act_args, chunk, mask  # free the device before the end-to-end call
   res = dict(B=B, compile_s=comp, call_s=dict(t), e2e=None)
   estimate = t["reset"] + n_plan * (t["render"] + t["policy"] + t["physics"])
   res["e2e_estimate_s"] = estimate
