@@ -169,7 +169,7 @@ def measure(env, pol, B: int, n_plan: int, min_time: float, deadline: float | No
   estimate = t["reset"] + n_plan * (t["render"] + t["policy"] + t["physics"])
   res["e2e_estimate_s"] = estimate
   if deadline is not None and time.perf_counter() + 1.3 * estimate > deadline:
-    res["skipped"] = f"end to end skipped: ~{estimate:.0f} s estimated, {max(deadline - time.perf_counter(), 0):.0f} s left"
+    res["skipped"] = f"end to end skipped: ~{estimate:.1f} s estimated, {max(deadline - time.perf_counter(), 0):.0f} s left"
     return res
   counter = _timing.Compiles().start()
   timings, t0 = {}, time.perf_counter()
