@@ -207,7 +207,8 @@ def vit_apply(params: dict, cfg: PolicyConfig, obs: Observation, *, train: bool 
   if cfg.text_layers:
     text_BxLxD = text_BxLxD.astype(jnp.float32)
     text_BxLxD = nn.encoder_apply(params["text_encoder"], text_BxLxD, text_mask_BxL, n_heads=cfg.n_heads,
-                                  dtype=dt, impl=cfg.attention, dropout=cfg.dropout, key=k_text)
+                                  dtype=dt, impl=cfg.attention, dropout=cfg.dropout, key=k_text,
+                                  scan=cfg.scan_layers)
   tokens.append(text_BxLxD)
   masks.append(text_mask_BxL)
 
@@ -223,7 +224,8 @@ def vit_apply(params: dict, cfg: PolicyConfig, obs: Observation, *, train: bool 
   x_BxNxD = jnp.concatenate([t.astype(jnp.float32) for t in tokens], axis=1)
   mask_BxN = jnp.concatenate(masks, axis=1)
   hidden_BxNxD = nn.encoder_apply(params["encoder"], x_BxNxD, mask_BxN, n_heads=cfg.n_heads, dtype=dt,
-                                  impl=cfg.attention, dropout=cfg.dropout, key=k_main)
+                                  impl=cfg.attention, dropout=cfg.dropout, key=k_main,
+                                  scan=cfg.scan_layers)
   # Per-view vector: the masked mean of the view's patch states.
   patch_BxKxPxD = hidden_BxNxD[:, :K * P].reshape(B, K, P, d)
   view_BxKxD = jnp.where(view_mask_BxK[..., None], patch_BxKxPxD.mean(2), 0.0)

@@ -82,6 +82,11 @@ class PolicyConfig:
       params stay float32).
     attention: "einsum" (masked softmax over float32 logits, any backend),
       "xla" or "cudnn" (``jax.nn.dot_product_attention``; cudnn: GPU, bf16).
+    scan_layers: run identical repeated layers (the encoders' layers, the motion
+      head's residual blocks) under ``lax.scan``: one compiled body instead of
+      one per layer (shorter compiles, ``experiments/bench_compile.py``). False
+      unrolls them; same parameters, same outputs (``tests/test_scan_layers.py``).
+      An execution choice, not part of the model.
   """
 
   name: str = "tiny"
@@ -117,6 +122,7 @@ class PolicyConfig:
   aux_heads: int = 4
   compute_dtype: str = "float32"
   attention: str = "einsum"
+  scan_layers: bool = True
 
   def __post_init__(self):
     # A list (e.g. read back from a checkpoint's JSON) becomes a tuple: the config stays hashable.

@@ -68,8 +68,9 @@ def motion_head_apply(params: dict, cfg: PolicyConfig, query_feats_BxHxD: jax.Ar
   dt = cfg.dtype
   x = nn.dense_apply(params["proj"], nn.layernorm_apply(params["in_norm"], query_feats_BxHxD), dt)
   x = x.astype(jnp.float32)  # float32 residual stream, compute-dtype matmuls
-  for blk in params["blocks"]:
-    x = nn.residual_block_apply(blk, x, dt)
+  # Identical blocks: stacked here (the params stay a list, as checkpoints hold them) and scanned.
+  x = nn.scan_layers(lambda blk, h, _: nn.residual_block_apply(blk, h, dt), x, nn.stack_layers(params["blocks"]),
+                     scan=cfg.scan_layers)
   return nn.dense_apply(params["out"], nn.layernorm_apply(params["out_norm"], x), dt).astype(jnp.float32)
 
 
@@ -230,6 +231,7 @@ def action_head_apply(params: dict, cfg: PolicyConfig, *, g: jax.Array, g_mask: 
   x_BxMxd = jnp.concatenate([t.astype(f32) for t in tokens], axis=1)  # float32 residual stream
   mask_BxM = jnp.concatenate(masks, axis=1)
   y_BxMxd = nn.encoder_apply(params["encoder"], x_BxMxd, mask_BxM, n_heads=cfg.action_heads, dtype=dt,
-                             impl=cfg.attention, dropout=cfg.dropout, key=key if train else None)
+                             impl=cfg.attention, dropout=cfg.dropout, key=key if train else None,
+                             scan=cfg.scan_layers)
   delta_BxHx80 = nn.dense_apply(params["out"], y_BxMxd[:, :H], dt).astype(f32)
   return jnp.where(slot_mask_Bx80[:, None, :], base_BxHx80 + delta_BxHx80, 0.0)

@@ -255,18 +255,45 @@ def encoder_spec(n_layers: int, d: int, d_mlp: int) -> dict:
   return {"layers": stacked, "norm": layernorm_spec(d)}
 
 
+def scan_layers(layer_fn, x, stacked, *, scan: bool = True, extra=None):
+  """``x ← layer_fn(layer_i, x, extra_i)`` for every layer i of ``stacked`` (leading axis on every leaf).
+
+  ``scan=True`` traces ``layer_fn`` once (``lax.scan``): XLA compiles one body for all
+  layers instead of one copy per layer. ``scan=False`` unrolls the same loop in Python
+  (the reference the scan is tested against). ``extra`` (or None) is sliced like ``stacked``.
+  """
+  if scan:
+    x, _ = jax.lax.scan(lambda c, le: (layer_fn(le[0], c, le[1]), None), x, (stacked, extra))
+    return x
+  n = jax.tree.leaves(stacked)[0].shape[0]
+  for i in range(n):
+    take = functools.partial(jax.tree.map, lambda a: a[i])
+    x = layer_fn(take(stacked), x, None if extra is None else take(extra))
+  return x
+
+
+def stack_layers(layers: list) -> dict:
+  """A list of identically shaped param trees as one tree with a leading ``(len(layers),)`` axis.
+
+  Lets a model keep per-layer params (the checkpoint format) and still scan them: the
+  stack happens inside the traced function, its gradient is the per-layer slices.
+  """
+  return jax.tree.map(lambda *xs: jnp.stack(xs), *layers)
+
+
 def encoder_apply(p: dict, x_BxLxD: jax.Array, mask_BxL: Optional[jax.Array], *, n_heads: int,
-                  dtype=None, dropout: float = 0.0, key=None, impl: str = "einsum") -> jax.Array:
-  """Run every layer (``lax.scan``) then the final norm: ``(B, L, D) -> (B, L, D)``."""
+                  dtype=None, dropout: float = 0.0, key=None, impl: str = "einsum",
+                  scan: bool = True) -> jax.Array:
+  """Run every layer (``lax.scan``, or unrolled with ``scan=False``) then the final norm:
+  ``(B, L, D) -> (B, L, D)``."""
   n_layers = jax.tree.leaves(p["layers"])[0].shape[0]
   keys = None if key is None else jax.random.split(key, n_layers)
 
-  def body(x, layer_and_key):
-    layer, k = layer_and_key
+  def layer_fn(layer, x, k):
     return encoder_layer_apply(layer, x, mask_BxL, n_heads=n_heads, dtype=dtype, dropout=dropout, key=k,
-                               impl=impl), None
+                               impl=impl)
 
-  x_BxLxD, _ = jax.lax.scan(body, x_BxLxD, (p["layers"], keys))
+  x_BxLxD = scan_layers(layer_fn, x_BxLxD, p["layers"], scan=scan, extra=keys)
   return layernorm_apply(p["norm"], x_BxLxD)
 
 
