@@ -77,6 +77,8 @@ def main():
                   help="with --data: also time ParallelLoader with this many worker processes")
   ap.add_argument("--json", default=None, help="also write the rows (and loader rates) to this JSON file")
   args = ap.parse_args()
+  from ucag_jax import _jaxcache  # noqa: PLC0415
+  _jaxcache.configure()  # $JAX_COMPILATION_CACHE_DIR (make bench, the reference recipe)
   rows = []
   over = pconfig.parse_overrides(args.set)
   dev = jax.devices()[0]

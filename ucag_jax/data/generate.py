@@ -526,6 +526,8 @@ def main(argv=None) -> int:
                   help="random arm start poses: each arm joint uniform within +-RAD of home (default "
                        f"{DEFAULT_MIXTURE.start_noise_rad}; 0: every episode starts at home)")
   args = ap.parse_args(argv)
+  from ucag_jax import _jaxcache  # noqa: PLC0415
+  _jaxcache.configure()  # $JAX_COMPILATION_CACHE_DIR, small programs too
   embs = tuple(e for e in args.embodiments.split(",") if e)
   from ucag_jax import embodiments as emb_lib
   for e in embs:

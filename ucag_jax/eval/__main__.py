@@ -88,6 +88,8 @@ def main(argv=None) -> int:
   ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                   help="join finished runs' rows.json into one report (no evaluation)")
   a = ap.parse_args(argv)
+  from ucag_jax import _jaxcache  # noqa: PLC0415
+  _jaxcache.configure()  # $JAX_COMPILATION_CACHE_DIR, small programs too
   if a.merge:
     return merge(a.merge, a.out)
   part = parse_part(a.part) if a.part else (0, 1)

@@ -26,6 +26,8 @@ def main(argv=None) -> int:
 
   from ucag_jax.train import sharding  # noqa: PLC0415
   sharding.maybe_init_distributed()  # before anything else touches JAX
+  from ucag_jax import _jaxcache  # noqa: PLC0415
+  _jaxcache.configure()  # $JAX_COMPILATION_CACHE_DIR, small programs too
   from ucag_jax.train import checkpoint, loop, stages  # noqa: PLC0415
 
   try:  # configuration mistakes: one line, no traceback
