@@ -1,6 +1,6 @@
 """``PolicyConfig.scan_layers``: the scanned layers (``lax.scan`` over the encoders' stacked layers and
 the motion head's residual blocks, stacked inside the traced function) equal the unrolled ones in
-stage-3 loss, metrics and gradients (float32, 1e-5), and the parameter tree (the checkpoint format) is unchanged:
+training loss, metrics and gradients (float32, 1e-5), and the parameter tree (the checkpoint format) is unchanged:
 the shipped checkpoints predict the same with either."""
 
 import os
@@ -24,9 +24,11 @@ _TOL = 1e-5
 # (its patch and text encoders repeat too) configs, float32; small so each test compiles in seconds.
 _SMALL = dict(width=32, conv_channels=(8,), n_keypoints=8, gn_groups=4, text_width=16, n_heads=2, aux_heads=2,
               action_width=32, action_heads=2, action_layers=2, image_size=32, prior="none", compute_dtype="float32")
+# (config, stage): stage 3 runs the translator's encoder and the motion head; the ViT's stage 1 its
+# two encoders and the motion head.
 _CONFIGS = {
-    "conv_small": pconfig.get_config("tiny", **_SMALL),
-    "vit_small": pconfig.get_config("base", backbone="vit", depth=3, text_layers=2, **_SMALL),
+    "conv_small": (pconfig.get_config("tiny", **_SMALL), 3),
+    "vit_small": (pconfig.get_config("base", backbone="vit", depth=2, text_layers=2, **_SMALL), 1),
 }
 
 
@@ -53,16 +55,16 @@ def test_scan_layers_is_the_unrolled_loop():
 
 @pytest.mark.parametrize("name", sorted(_CONFIGS))
 def test_scan_equals_unrolled_loss_metrics_and_gradients(name):
-  cfg = _CONFIGS[name]
+  cfg, stage = _CONFIGS[name]
   params = model.init_policy(jax.random.PRNGKey(0), cfg)
   batch = jax.tree.map(jnp.asarray, random_batch(2, cfg, seed=1))
   key = jax.random.PRNGKey(2)
   cfg = cfg.replace(dropout=0.1)
 
   def loss_and_grads(c):
-    """The stage-3 loss (the trainer's objective, train mode: dropout keys), its metrics (every
+    """The stage's loss (the trainer's objective, train mode: dropout keys), its metrics (every
     output's error) and its gradient."""
-    return jax.jit(jax.value_and_grad(lambda p: losses.stage_loss(p, batch, c, 3, key=key), has_aux=True))(params)
+    return jax.jit(jax.value_and_grad(lambda p: losses.stage_loss(p, batch, c, stage, key=key), has_aux=True))(params)
 
   (v_on, out_on), g_on = loss_and_grads(cfg.replace(scan_layers=True))
   (v_off, out_off), g_off = loss_and_grads(cfg.replace(scan_layers=False))
