@@ -67,8 +67,9 @@ BENCH_EVAL_STEPS=${BENCH_EVAL_STEPS:-40}  # control steps timed per batch size (
 PHASES=${*:-data bench train export eval}
 NCPU=$(nproc)
 mkdir -p "$R/logs"
-# One persistent compilation cache for every process: training and evaluation load what the
-# benchmarks (the same train step and closed loop) and earlier stages or parts compiled.
+# One persistent compilation cache for every process: a resumed or repeated stage and the evaluation
+# parts load what an earlier process compiled. (Not the benchmark's train step: its learning-rate
+# schedule, hence its program, differs from each stage's; experiments/results/bench_compile_cpu.md.)
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$R/jax_cache}
 rm -f "$R/exit_code"
 trap 'echo $? > "$R/exit_code"' EXIT  # a watcher knows the recipe has ended, and how
