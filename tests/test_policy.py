@@ -237,9 +237,10 @@ def test_bfloat16_compute_is_finite_and_close():
 def test_flops_per_sample_matches_xla_cost_analysis():
   """The analytic count vs XLA's count of the lowered program (matmuls + the elementwise rest).
 
-  One layer per encoder, because XLA counts a scan body once.
+  One layer per encoder and the motion head's blocks unrolled (``scan_layers=False``), because XLA
+  counts a scan body once.
   """
-  cfg = config_lib.get_config("tiny", depth=1, text_layers=1, action_layers=1)
+  cfg = config_lib.get_config("tiny", depth=1, text_layers=1, action_layers=1, scan_layers=False)
   batch = jax.tree.map(jnp.asarray, schema.empty_batch(1, cfg.n_views, cfg.image_size))
   p = jax.eval_shape(lambda k: model.init_policy(k, cfg), jax.random.key(0))
   ours = model.flops_per_sample(cfg)
