@@ -129,6 +129,7 @@ def test_parts_merge_into_the_suites_order(tmp_path):
     cli.parse_part("2")
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_parts_with_claims_take_over_unstarted_items(tmp_path):
   """``--claims``: a part that finishes its block evaluates the others' unstarted items, each once."""
   from ucag_jax import _parts
@@ -173,6 +174,7 @@ print("OK", float(np.abs(p1_four[:, -1] - p1_four[:, 0]).max()))
 """
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_rollout_sharded_over_four_devices_matches_one():
   """Environments split over 4 forced host devices run the same closed loops as one at a time."""
   import subprocess

@@ -33,6 +33,7 @@ def _item(task, family=None, base_seed=0):
   return suites.SuiteItem("panda", task, p, base_seed)
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_task_switch_samples_and_checks_each_task_as_itself():
   scene = scenes.get_scene("panda")
   sw = tasks.TaskSwitch.of(PANDA_TASKS[:3])
@@ -176,6 +177,7 @@ def test_one_batch_refuses_bad_input(suite_env, tiny_policy):
     batch.evaluate_suite(suite_env, tiny_policy, [_item("pick_cube")], 0)
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_one_batch_oracle_equals_per_item_with_successes(suite_env):
   """The scripted expert over a switch: the same successes (some) and first-success steps as per item."""
   items = [_item("pick_cube"), _item("pick_cube", base_seed=0), _item("place_cube_on_plate", "noise")]
@@ -198,6 +200,7 @@ def test_one_batch_equals_per_item_mjx(tiny_policy):
   _compare(items, res, _per_item(items, [10, 5], tiny_policy, 2, backend="mjx"), atol_p1=1e-5, exact_rgb=False)
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_cli_one_batch_rows_equal_the_per_item_rows(tmp_path):
   """``python -m ucag_jax.eval --one-batch``: the per-item run's rows (oracle, two suites of panda)."""
   from ucag_jax.eval import __main__ as cli

@@ -81,7 +81,7 @@ def test_film_instruction_changes_the_output(conv):
   np.testing.assert_array_equal(np.asarray(o2["g_pred"]), np.asarray(o0["g_pred"]))
 
 
-@pytest.mark.parametrize("backbone", ["conv", "vit"])
+@pytest.mark.parametrize("backbone", ["conv", pytest.param("vit", marks=pytest.mark.slow)])
 def test_no_proprio_reaches_the_motion_head_by_default(backbone):
   """d g_pred / d proprio is exactly zero by default, and nonzero with use_proprio=True."""
   batch = U.as_jax(U.random_batch())

@@ -21,7 +21,9 @@ def test_every_humanoid_task_has_a_plan():
     experts.get(name, "gr1")  # raises KeyError when missing
 
 
-@pytest.mark.parametrize("name", sorted(_SEEDS))
+# handover_object is also solved by the handover tests below; its fixed seed runs in `make test-slow`
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "handover_object" else n
+                                  for n in sorted(_SEEDS)])
 def test_gr1_plan_solves_a_fixed_seed(name):
   env = envs.Env("gr1", tasks.get_task(name), backend="c", image_size=8)
   seeds = np.array([_SEEDS[name]])
@@ -90,6 +92,7 @@ def test_handover_receiver_takes_the_object_again_when_its_first_grasp_fails():
   assert ends[end - 1] <= res.n_steps[1] < ends[retry - 1]  # the first attempt held, and ended it
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_handover_loaf_is_turned_back_along_x_and_taken_by_the_receiver():
   """The loaf, carried over low, turns ~50 deg in the giver's hand; released above the table,
   pressed and dragged by the withdrawing open hand it lies along x again (within 20 deg), upright

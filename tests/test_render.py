@@ -181,6 +181,7 @@ def test_lambert_shading_and_shadows(scene):
   assert 0.02 < np.mean(np.any(shadowed.rgb < plain.rgb, -1)) < 0.3
 
 
+@pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_jit_matches_eager(scene):
   m, d, rm = scene
   cfg = R.RenderConfig(size=8)  # eager compiles every op once (~10 s): keep it to one small call

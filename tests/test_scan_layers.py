@@ -53,7 +53,7 @@ def test_scan_layers_is_the_unrolled_loop():
   _close(nn.stack_layers(blocks), stacked)
 
 
-@pytest.mark.parametrize("name", sorted(_CONFIGS))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n.startswith("vit") else n for n in sorted(_CONFIGS)])
 def test_scan_equals_unrolled_loss_metrics_and_gradients(name):
   cfg, stage = _CONFIGS[name]
   params = model.init_policy(jax.random.PRNGKey(0), cfg)
