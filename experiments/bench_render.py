@@ -42,21 +42,11 @@ from ucag_jax.sim import envs
 from ucag_jax.sim import render as R
 from ucag_jax.sim import tasks
 
+import _timing  # experiments/_timing.py (this script's folder is on sys.path)
+
 SCENE = pathlib.Path(__file__).resolve().parents[1] / "assets" / "scenes" / "render_test.xml"
 #: A task per robot family's scene (any task of the family gives its layouts).
 SCENE_TASKS = {"panda": "pick_cube", "aloha": "handover_block", "gr1": "tray_to_plate", "human_hand": "stack_cubes"}
-
-
-def _time(fn, *args, min_time=0.5, max_reps=1000):
-  for _ in range(2):  # compile, then one warm call
-    jax.block_until_ready(fn(*args))
-  reps, t0 = 0, time.perf_counter()
-  while True:
-    jax.block_until_ready(fn(*args))
-    reps += 1
-    dt = time.perf_counter() - t0
-    if dt >= min_time or reps >= max_reps:
-      return dt / reps
 
 
 def _mj_multiray_seconds(m, d, cam_id, size, min_time=0.5):
@@ -234,7 +224,7 @@ def main():
       t0 = time.perf_counter()
       jax.block_until_ready(f(rm, cfg, xpos_B, xmat_B, T_world_cam, K))
       compile_s = time.perf_counter() - t0
-      s = _time(f, rm, cfg, xpos_B, xmat_B, T_world_cam, K) / B
+      s = _timing.seconds_per_call(f, rm, cfg, xpos_B, xmat_B, T_world_cam, K, max_reps=1000, warm=2) / B  # compile + 1 warm
       rows.append(dict(mode=mode, batch=B, images_per_s=1 / s, ms_per_image=1e3 * s, ratio_vs_c=c_s / s,
                        compile_s=compile_s))
       gl = f" {gl_s / s:8.3f}" if gl_s else ""
