@@ -10,8 +10,13 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
   os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
 
+import pathlib  # noqa: E402
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
+
+#: The renderer tests' 8-geom scene (boxes, spheres, a capsule, a slab, a floor; three cameras).
+RENDER_TEST_SCENE = pathlib.Path(__file__).resolve().parents[1] / "assets" / "scenes" / "render_test.xml"
 
 
 @pytest.fixture
@@ -19,3 +24,14 @@ def x64():
   """Run a test in float64 (geometry is checked against MuJoCo in double)."""
   with jax.enable_x64(True):
     yield
+
+
+@pytest.fixture(scope="module")
+def render_test_scene():
+  """``(MjModel, MjData after mj_forward, RenderModel)`` of :data:`RENDER_TEST_SCENE`."""
+  import mujoco  # noqa: PLC0415
+  from ucag_jax.sim import render  # noqa: PLC0415
+  m = mujoco.MjModel.from_xml_path(str(RENDER_TEST_SCENE))
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)
+  return m, d, render.RenderModel.from_mujoco(m)

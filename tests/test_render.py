@@ -8,7 +8,6 @@ uint8 colours exact or within 1 level where float rounding may differ.
 
 from __future__ import annotations
 
-import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -20,17 +19,8 @@ import pytest
 from ucag_jax import geometry
 from ucag_jax.sim import render as R
 
-SCENE = pathlib.Path(__file__).resolve().parents[1] / "assets" / "scenes" / "render_test.xml"
 DEPTH_TOL_M = 1e-4
 _render = jax.jit(R.render)
-
-
-@pytest.fixture(scope="module")
-def scene():
-  m = mujoco.MjModel.from_xml_path(str(SCENE))
-  d = mujoco.MjData(m)
-  mujoco.mj_forward(m, d)
-  return m, d, R.RenderModel.from_mujoco(m)
 
 
 def _gid(m, name):
@@ -65,8 +55,8 @@ def _mj_ray(m, d, pnt, vec):
 
 
 @pytest.mark.parametrize("cam_id", [0, 1])
-def test_depth_and_ids_match_mj_ray(scene, cam_id):
-  m, d, rm = scene
+def test_depth_and_ids_match_mj_ray(render_test_scene, cam_id):
+  m, d, rm = render_test_scene
   size = 32
   frame = _frame(rm, R.RenderConfig(size=size), d, cam_id)
   dirs, cos_axis = _mj_pixel_rays(m, d, cam_id, size)
@@ -82,8 +72,8 @@ def test_depth_and_ids_match_mj_ray(scene, cam_id):
   np.testing.assert_allclose(frame.depth_m[ids >= 0], depth_ref[ids >= 0], atol=DEPTH_TOL_M, rtol=0)
 
 
-def test_cast_ray_normals_match_mj_ray(scene):
-  m, d, rm = scene
+def test_cast_ray_normals_match_mj_ray(render_test_scene):
+  m, d, rm = render_test_scene
   pnt = d.cam_xpos[1]
   dirs, _ = _mj_pixel_rays(m, d, 1, 24)
   xpos, xmat = R.poses_from_mjdata(d)
@@ -126,8 +116,8 @@ def _pixel_of(rm, d, cam_id, size, p_world):
 
 
 @pytest.mark.parametrize("cam_id", [0, 1])
-def test_projected_points_have_object_colour_and_id(scene, cam_id):
-  m, d, rm = scene
+def test_projected_points_have_object_colour_and_id(render_test_scene, cam_id):
+  m, d, rm = render_test_scene
   size = 64
   frame = _frame(rm, R.RenderConfig(size=size), d, cam_id)
   ids = jax.jit(R.render_geom_ids)(rm, R.RenderConfig(size=size), *R.poses_from_mjdata(d), *_camera(rm, d, cam_id, size))
@@ -150,8 +140,8 @@ def _expected_u8(albedo, n_world, lights, lit=True):
   return np.round(np.clip(albedo * light, 0, 1) * 255).astype(int)
 
 
-def test_lambert_shading_and_shadows(scene):
-  m, d, rm = scene
+def test_lambert_shading_and_shadows(render_test_scene):
+  m, d, rm = render_test_scene
   size = 64
   cfg = R.RenderConfig(size=size)
   plain = _frame(rm, cfg, d, 0)
@@ -182,8 +172,8 @@ def test_lambert_shading_and_shadows(scene):
 
 
 @pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
-def test_jit_matches_eager(scene):
-  m, d, rm = scene
+def test_jit_matches_eager(render_test_scene):
+  m, d, rm = render_test_scene
   cfg = R.RenderConfig(size=8)  # eager compiles every op once (~10 s): keep it to one small call
   args = (rm, cfg, *R.poses_from_mjdata(d), *_camera(rm, d, 1, 8))
   eager = R.render(*args)
@@ -193,8 +183,8 @@ def test_jit_matches_eager(scene):
   assert np.abs(np.asarray(jitted.rgb, int) - np.asarray(eager.rgb, int)).max() <= 1
 
 
-def test_vmap_over_states_and_cameras(scene):
-  m, d, rm = scene
+def test_vmap_over_states_and_cameras(render_test_scene):
+  m, d, rm = render_test_scene
   size = 16
   cfg = R.RenderConfig(size=size)
   xpos, xmat = R.poses_from_mjdata(d)
@@ -215,8 +205,8 @@ def test_vmap_over_states_and_cameras(scene):
   assert not np.array_equal(np.asarray(batched.geom_id[0, 0]), np.asarray(batched.geom_id[1, 0]))  # states differ
 
 
-def test_render_mjx_matches_c_backend_and_vmaps_cameras(scene):
-  m, d, rm = scene
+def test_render_mjx_matches_c_backend_and_vmaps_cameras(render_test_scene):
+  m, d, rm = render_test_scene
   cfg = R.RenderConfig(size=16)
   dx = mjx.put_data(m, d)
   frames = jax.jit(jax.vmap(R.render_mjx, in_axes=(None, None, None, 0)))(rm, cfg, dx, jnp.arange(2))
@@ -228,8 +218,8 @@ def test_render_mjx_matches_c_backend_and_vmaps_cameras(scene):
 
 
 @pytest.mark.parametrize("size", [16, 64])
-def test_any_square_size_and_dtypes(scene, size):
-  m, d, rm = scene
+def test_any_square_size_and_dtypes(render_test_scene, size):
+  m, d, rm = render_test_scene
   frame = R.render_mjdata(rm, R.RenderConfig(size=size, far_depth_m=10.0), d, 0)
   assert frame.rgb.shape == (size, size, 3) and frame.rgb.dtype == jnp.uint8
   assert frame.depth_m.shape == (size, size) and frame.depth_m.dtype == jnp.float32
@@ -240,8 +230,8 @@ def test_any_square_size_and_dtypes(scene, size):
   assert np.all(np.asarray(frame.rgb)[miss] == background_u8)
 
 
-def test_lights_from_mujoco(scene):
-  m, d, _ = scene
+def test_lights_from_mujoco(render_test_scene):
+  m, d, _ = render_test_scene
   lights = R.Lights.from_mujoco(m)
   dir_ref = np.array([0.3, 0.3, -1.0]) / np.linalg.norm([0.3, 0.3, -1.0])
   np.testing.assert_allclose(np.asarray(lights.dir_world), dir_ref[None], atol=1e-6)

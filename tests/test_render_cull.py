@@ -16,7 +16,7 @@ renderers (~10-20 s on 2 CPU cores).
 
 from __future__ import annotations
 
-import pathlib
+import copy
 
 import jax
 import jax.numpy as jnp
@@ -31,7 +31,6 @@ from ucag_jax.sim import render_cull
 from ucag_jax.sim import scenes
 from ucag_jax.sim import tasks
 
-SCENE = pathlib.Path(__file__).resolve().parents[1] / "assets" / "scenes" / "render_test.xml"
 DEPTH_TOL_M = 1e-4
 SIZE = 64
 
@@ -117,14 +116,6 @@ def test_env_observe_same_images():
 
 
 # ---- edge cases on the 8-geom test scene ------------------------------------------------------
-@pytest.fixture(scope="module")
-def scene():
-  m = mujoco.MjModel.from_xml_path(str(SCENE))
-  d = mujoco.MjData(m)
-  mujoco.mj_forward(m, d)
-  return m, d, R.RenderModel.from_mujoco(m)
-
-
 def _gid(m, name):
   return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
 
@@ -203,8 +194,8 @@ def _check_edges(m, ids, twins):
 
 
 @pytest.mark.parametrize("shadows", [False, pytest.param(True, marks=pytest.mark.slow)])
-def test_edge_cameras_layouts_and_ties(scene, shadows):
-  m, d, rm = scene
+def test_edge_cameras_layouts_and_ties(render_test_scene, shadows):
+  m, d, rm = render_test_scene
   T_V, K_V = _edge_views(m, d, rm)
   rm2, xpos_B, xmat_B = _twin_and_invisible(m, rm, *_layouts(m, d, jax.random.PRNGKey(0), 3))
   cfg = R.RenderConfig(size=SIZE, shadows=shadows)
@@ -215,11 +206,11 @@ def test_edge_cameras_layouts_and_ties(scene, shadows):
 
 
 @pytest.mark.slow  # three more compiles (~1 min)
-def test_odd_tiles_geomgroup_and_recast_ties(scene):
+def test_odd_tiles_geomgroup_and_recast_ties(render_test_scene):
   """Tiles that do not divide 64 (24 px images, tiles of 4 and of 3), a geom-group filter, and
   ``recast_ties`` (exhaustive re-cast of near-tie pixels) all give the exhaustive images."""
-  m, d, _ = scene
-  m = mujoco.MjModel.from_xml_path(str(SCENE))
+  m, d, _ = render_test_scene
+  m = copy.deepcopy(m)  # the fixture's model is shared: edit a copy
   capsule = _gid(m, "yellow_capsule")
   m.geom_group[capsule] = 2  # hidden by the geomgroup filter below
   rm = R.RenderModel.from_mujoco(m)
