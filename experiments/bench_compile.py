@@ -47,18 +47,13 @@ def compile_row(config: str, stage: int, B: int, overrides: dict, compiler_optio
   from ucag_jax.data.synthetic import random_batch  # noqa: PLC0415
   from ucag_jax.policy import config as pconfig  # noqa: PLC0415
   from ucag_jax.policy import model as model_lib  # noqa: PLC0415
-  from ucag_jax.train import loop, losses, optim  # noqa: PLC0415
+  from ucag_jax.train import loop  # noqa: PLC0415
+
+  import _train_step  # noqa: PLC0415  (experiments/: the benchmarks' train step)
 
   cfg = pconfig.get_config(config, **overrides)
   params = jax.eval_shape(lambda k: model_lib.init_policy(k, cfg), jax.random.PRNGKey(0))
-  groups = losses.STAGE_TRAINS[stage]
-  ocfg = optim.OptimConfig(lr_backbone=1e-4, lr_action=1e-4, warmup_steps=10, total_steps=1000)
-  tx = ocfg.create(params, groups)
-
-  def loss_fn(p, batch, key):
-    return losses.stage_loss(p, batch, cfg, stage, key=key)
-
-  step = loop.make_train_step(loss_fn, tx, trainable=optim.trainable_mask(params, groups))
+  step, tx = _train_step.stage_step(cfg, stage, params)
   state = jax.eval_shape(lambda p: loop.init_state(p, tx, jnp.zeros((2,), jnp.uint32)), params)
   batch = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), random_batch(B, cfg))
   t0 = time.perf_counter()

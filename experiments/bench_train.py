@@ -26,7 +26,9 @@ import jax.numpy as jnp
 from ucag_jax.data.synthetic import random_batch
 from ucag_jax.policy import config as pconfig
 from ucag_jax.policy import model as model_lib
-from ucag_jax.train import loop, losses, optim
+from ucag_jax.train import loop
+
+import _train_step  # experiments/: the benchmarks' train step
 
 #: Dense peak TFLOP/s by device kind and compute dtype (vendor figures, no sparsity).
 PEAKS = {("NVIDIA H100 80GB HBM3", "bfloat16"): 989.0, ("NVIDIA H100 80GB HBM3", "float32"): 66.9,
@@ -36,14 +38,7 @@ PEAKS = {("NVIDIA H100 80GB HBM3", "bfloat16"): 989.0, ("NVIDIA H100 80GB HBM3",
 def bench(config: str, stage: int, B: int, steps: int, overrides: dict) -> dict:
   cfg = pconfig.get_config(config, **overrides)
   params = model_lib.init_policy(jax.random.PRNGKey(0), cfg)
-  groups = losses.STAGE_TRAINS[stage]
-  ocfg = optim.OptimConfig(lr_backbone=1e-4, lr_action=1e-4, warmup_steps=10, total_steps=1000)
-  tx = ocfg.create(params, groups)
-
-  def loss_fn(p, batch, key):
-    return losses.stage_loss(p, batch, cfg, stage, key=key)
-
-  step = loop.make_train_step(loss_fn, tx, trainable=optim.trainable_mask(params, groups))
+  step, tx = _train_step.stage_step(cfg, stage, params)
   state = loop.init_state(params, tx, jax.random.PRNGKey(1))
   batch = jax.device_put(random_batch(B, cfg))
   t0 = time.perf_counter()
