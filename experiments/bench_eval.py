@@ -18,6 +18,16 @@ of each path in this process, compiles included: what a fresh process pays; with
 ``JAX_COMPILATION_CACHE_DIR`` set a second process loads them instead), and the success counts, which
 must agree.
 
+  python experiments/bench_eval.py --suite-time all [--ckpt assets/checkpoints/reference.npz] [--episodes 50]
+
+times whole suites as ``make eval-mjx FULL=1 ONE_BATCH=1`` runs them, with a checkpoint's policy (its
+recorded mode): each embodiment's items as one batch (``batch.evaluate_suite``, ``--chunk`` episodes a
+call), run twice in this process. The first run pays the compiles (counted, with their seconds); the
+second is the suite after compile. Per embodiment and in total: episodes, env steps (episodes x the
+family's full length), both walls, env steps/s after compile, successes of both runs (equal: the
+seeds fix every episode). ``--suite-per-item SUITES`` also runs those suites' items one at a time
+(``rollout.evaluate``) on the same seeds and says whether the success counts match.
+
   python experiments/bench_eval.py --breakdown [--backend mjx] [--batches 4096,16384] [--json out.json]
   python experiments/bench_eval.py --gpu-defaults [--json out.json]     # the GPU run, under ~8 min
   python experiments/bench_eval.py --breakdown --backend c --batches 2 --size 16 --config tiny \
@@ -56,6 +66,7 @@ from ucag_jax.eval import batch as batch_lib
 from ucag_jax.eval import policies, rollout, suites
 from ucag_jax.policy import config, model
 from ucag_jax.sim import envs, tasks
+from ucag_jax.train import checkpoint as ckpt_lib
 
 
 def main():
@@ -69,9 +80,15 @@ def main():
   ap.add_argument("--set", nargs="*", default=[], help="PolicyConfig overrides key=value (e.g. prior=analytic)")
   ap.add_argument("--suite-compare", default=None, metavar="SUITES",
                   help="per-item vs one batch per embodiment on these suites (see the module docstring)")
-  ap.add_argument("--episodes", type=int, default=2, help="--suite-compare: episodes per item")
+  ap.add_argument("--episodes", type=int, default=None,
+                  help="episodes per item (--suite-compare: default 2; --suite-time: 50)")
   ap.add_argument("--items", type=int, default=None, help="--suite-compare: only the first N items")
-  ap.add_argument("--chunk", type=int, default=batch_lib.DEFAULT_CHUNK, help="--suite-compare: episodes per call")
+  ap.add_argument("--chunk", type=int, default=batch_lib.DEFAULT_CHUNK, help="--suite-compare/-time: episodes per call")
+  ap.add_argument("--suite-time", default=None, metavar="SUITES",
+                  help="full suites with a checkpoint, one batch per embodiment, cold and warm (docstring)")
+  ap.add_argument("--ckpt", default="assets/checkpoints/reference.npz", help="--suite-time: the policy")
+  ap.add_argument("--suite-per-item", default=None, metavar="SUITES",
+                  help="--suite-time: also run these suites per item and compare success counts")
   breakdown_lib.add_args(ap)
   a = ap.parse_args()
   if a.c_worker:
@@ -83,6 +100,8 @@ def main():
     return breakdown_lib.run(a, backend)
   if a.suite_compare:
     return suite_compare(a, backend)
+  if a.suite_time:
+    return suite_time(a, backend)
   batches = [int(b) for b in (a.batches or ("1,4,16" if backend == "c" else "256,1024")).split(",")]
   cfg = config.get_config(a.config, image_size=a.size, **config.parse_overrides(a.set))
   params = model.init_policy(jax.random.PRNGKey(0), cfg)
@@ -111,6 +130,7 @@ def suite_compare(a, backend):
   """Per-item vs one batch per embodiment on the same items: compiles, wall, success counts."""
   cfg = config.get_config(a.config, image_size=a.size, **config.parse_overrides(a.set))
   pol = policies.LearnedPolicy(model.init_policy(jax.random.PRNGKey(0), cfg), cfg, "learned", k=a.k)
+  a.episodes = a.episodes or 2
   items = [i for s in suites.resolve(a.suite_compare) for i in s.items][:a.items]
   n_emb = len(batch_lib.by_embodiment(items))
   print(f"backend {backend}, device {jax.devices()[0].device_kind}, {a.config} policy, {a.size}px, k={a.k}, "
@@ -143,6 +163,59 @@ def suite_compare(a, backend):
   wall = time.perf_counter() - t0
   print(f"| one batch per embodiment | {calls} | {counter.n} | {counter.s:.1f} | {wall:.1f} | {sum(one_ok)} |")
   print(f"success counts per item equal: {per_ok == one_ok}")
+
+
+def suite_time(a, backend):
+  """Whole suites with a checkpoint's policy, one batch per embodiment, run cold then warm."""
+  params, cfg, path = policies.load_checkpoint(a.ckpt)
+  rec = (ckpt_lib.read_meta(path).get("config") or {}).get("eval_mode", {})
+  mode = rec.get("mode", "learned") if isinstance(rec, dict) else "learned"  # as `python -m ucag_jax.eval` does
+  pol = policies.LearnedPolicy(params, cfg, mode, k=a.k)
+  n_ep = a.episodes or suites.FULL_EPISODES
+  items = [i for s in suites.resolve(a.suite_time) for i in s.items][:a.items]
+  groups = batch_lib.by_embodiment(items)
+  print(f"backend {backend}, device {jax.devices()[0].device_kind}, checkpoint {path} ({mode}, {cfg.image_size}px, "
+        f"k={a.k}), suites {a.suite_time}: {len(items)} items x {n_ep} episodes, chunk {a.chunk}")
+  print("| embodiment | items | episodes | env steps | XLA compiles | compile s | cold wall s | warm wall s "
+        "| env steps/s (warm) | successes cold / warm |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+  counter = _timing.Compiles()
+  tot = dict(items=0, episodes=0, steps=0, n=0, cs=0.0, cold=0.0, warm=0.0, ok=[0, 0])
+  one_ok = {}
+  for emb, its in groups.items():
+    env = batch_lib.suite_env(emb, backend=backend, image_size=cfg.image_size)
+    walls, oks = [], []
+    for run in range(2):
+      counter.start()
+      t0 = time.perf_counter()
+      res = batch_lib.evaluate_suite(env, pol, its, n_ep, chunk_size=a.chunk)
+      walls.append(time.perf_counter() - t0)
+      oks.append([int(r.success.sum()) for r in res])
+      if run == 0:
+        n_comp, comp_s = counter.n, counter.s
+    one_ok.update({(it.embodiment, it.task, str(it.perturbation)): ok for it, ok in zip(its, oks[1])})
+    steps = sum(n_ep * rollout.MAX_STEPS[tasks.get_task(it.task).family] for it in its)
+    print(f"| {emb} | {len(its)} | {len(its) * n_ep} | {steps} | {n_comp} | {comp_s:.1f} | {walls[0]:.1f} "
+          f"| {walls[1]:.1f} | {steps / walls[1]:,.0f} | {sum(oks[0])} / {sum(oks[1])} |", flush=True)
+    for k, v in dict(items=len(its), episodes=len(its) * n_ep, steps=steps, n=n_comp, cs=comp_s,
+                     cold=walls[0], warm=walls[1]).items():
+      tot[k] += v
+    tot["ok"] = [tot["ok"][0] + sum(oks[0]), tot["ok"][1] + sum(oks[1])]
+  print(f"| **all** | {tot['items']} | {tot['episodes']} | {tot['steps']} | {tot['n']} | {tot['cs']:.1f} "
+        f"| {tot['cold']:.1f} | {tot['warm']:.1f} | {tot['steps'] / max(tot['warm'], 1e-9):,.0f} "
+        f"| {tot['ok'][0]} / {tot['ok'][1]} |")
+  if a.suite_per_item:
+    same, n = True, 0
+    t0 = time.perf_counter()
+    for it in [i for s in suites.resolve(a.suite_per_item) for i in s.items]:
+      key = (it.embodiment, it.task, str(it.perturbation))
+      if key not in one_ok:
+        continue
+      env = envs.Env(it.embodiment, tasks.get_task(it.task), backend=backend, image_size=cfg.image_size)
+      ok = int(rollout.evaluate(env, pol, it.seeds(n_ep), perturbation=it.perturbation).success.sum())
+      same &= ok == one_ok[key]
+      n += 1
+      print(f"per item {it.embodiment} {it.task} {it.perturbation}: {ok} (one batch {one_ok[key]})", flush=True)
+    print(f"per-item success counts equal the one batch's on {n} items: {same} ({time.perf_counter() - t0:.0f} s)")
 
 
 if __name__ == "__main__":
