@@ -58,6 +58,8 @@ def main(argv=None):
   ap.add_argument("--backend", default="c", choices=("c", "mjx"))
   ap.add_argument("--embodiment", default="panda")
   ap.add_argument("--task", default="place_cube_on_plate")
+  ap.add_argument("--paths", default="old,new", help="old,new | new (e.g. a GPU run at B = 16384, where the "
+                  "old host loop takes minutes)")
   ap.add_argument("--child", nargs=3, metavar=("PATH", "B", "FAMILY"), help=argparse.SUPPRESS)
   a = ap.parse_args(argv)
   if a.child:
@@ -67,20 +69,30 @@ def main(argv=None):
   print(f"# {a.embodiment}/{a.task}, backend {a.backend}, {os.cpu_count()} CPUs ({platform.processor() or platform.machine()}),"
         f" severity {FAMILY_SEVERITY}; seconds per batch, one fresh process per row and path; "
         f"load average {os.getloadavg()[0]:.1f} at the start")
-  print("| B | family | first s old | new | old/new | first CPU s old | new | old/new "
-        "| cached s old | new | old/new | cached CPU s old | new | old/new |")
-  print("|---:|---|" + "---:|" * 12)
+  paths = tuple(a.paths.split(","))
+  if set(paths) - {"old", "new"} or "new" not in paths:
+    raise SystemExit(f"--paths: 'old,new' or 'new', not {a.paths!r}")
+  keys = (("first", ".2f"), ("first_cpu", ".2f"), ("cached", ".3f"), ("cached_cpu", ".3f"))
+  if paths == ("new",):
+    print("| B | family | first s | first CPU s | cached s | cached CPU s |\n|---:|---|---:|---:|---:|---:|")
+  else:
+    print("| B | family | first s old | new | old/new | first CPU s old | new | old/new "
+          "| cached s old | new | old/new | cached CPU s old | new | old/new |")
+    print("|---:|---|" + "---:|" * 12)
   for B in [int(b) for b in a.batches.split(",")]:
     for fam in a.families.split(","):
       r = {}
-      for path in ("old", "new"):
+      for path in paths:
         cmd = [sys.executable, __file__, "--backend", a.backend, "--embodiment", a.embodiment, "--task", a.task,
                "--child", path, str(B), fam]
         res = subprocess.run(cmd, capture_output=True, text=True, check=True)
         r[path] = json.loads(res.stdout.strip().splitlines()[-1])
-      o, n = r["old"], r["new"]
-      cells = [f"{o[k]:{f}} | {n[k]:{f}} | {o[k] / n[k]:.1f}x" for k, f in
-               (("first", ".2f"), ("first_cpu", ".2f"), ("cached", ".3f"), ("cached_cpu", ".3f"))]
+      n = r["new"]
+      if "old" in r:
+        o = r["old"]
+        cells = [f"{o[k]:{f}} | {n[k]:{f}} | {o[k] / n[k]:.1f}x" for k, f in keys]
+      else:
+        cells = [f"{n[k]:{f}}" for k, f in keys]
       print(f"| {B} | {fam} | " + " | ".join(cells) + " |", flush=True)
   print(f"# load average {os.getloadavg()[0]:.1f} at the end")
 
