@@ -42,6 +42,19 @@ device). ``make data`` and the training recipe's automatic generation use
 it. ``--report`` prints the tables of what is on disk without
 generating anything.
 
+``--device-batch B`` (MJX, a GPU machine) makes the shards of every task
+whose expert is planned once on the device path
+(:mod:`ucag_jax.data.device_generate`): whole chunks of B episodes of one
+embodiment (its tasks as per-episode data) reset, planned and stepped to
+their ends in jitted calls, frames rendered for the kept episodes only,
+written as the same shards (same seeds, same layouts, same schema; resumed
+the same way). The tasks whose experts re-plan on the host mid-episode stay
+on the C generator: gr1 ``handover_object`` (each stage planned again on
+where the last one left the object; :func:`ucag_jax.experts.device.host_tasks`).
+Their shards go to ``--workers N`` C-backend processes started beside the
+device path (default: one per spare core, up to :data:`MAX_WORKERS`).
+``--only host|device`` restricts a process to one side (what those workers get).
+
 ``--scale`` multiplies every episode count of the mixture (the default is
 sized for about 8 minutes on a 2-core CPU, panda pick_cube first: see
 experiments/results/data_default_mixture_cpu.md; use e.g. ``--scale 20`` on a
@@ -300,8 +313,11 @@ def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, 
 def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIMENTS,
              episodes: "int | Mixture" = DEFAULT_MIXTURE, per_shard: int = DEFAULT_PER_SHARD, scale: float = 1.0,
              backend: str | None = None, image_size: int = 64, progress: bool = True, tasks=None,
-             part: tuple[int, int] | None = None, first_part: int = 0) -> list[dict]:
+             part: tuple[int, int] | None = None, first_part: int = 0, only: str | None = None) -> list[dict]:
   """Make (or complete) the mixture under ``root``; returns the per-shard statistics.
+
+  ``only``: ``"host"`` / ``"device"`` keeps the shards of the tasks the device path does not / does run
+  (:func:`ucag_jax.data.device_generate.split_jobs`); None: every shard.
 
   ``episodes``: a :class:`Mixture` (default :data:`DEFAULT_MIXTURE`) or an int
   (a uniform, clean mixture; :func:`plan_jobs`); ``scale`` multiplies its counts.
@@ -312,7 +328,7 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
   from tqdm import tqdm
   root = pathlib.Path(root)
   root.mkdir(parents=True, exist_ok=True)
-  jobs = plan_jobs(embodiments, episodes, per_shard, tasks, scale, first_part)
+  jobs = _only(plan_jobs(embodiments, episodes, per_shard, tasks, scale, first_part), only)
   own = jobs
   if part is not None:
     own = _parts.block(jobs, *part)
@@ -336,6 +352,19 @@ def generate(root: str | os.PathLike = DEFAULT_ROOT, embodiments=DEFAULT_EMBODIM
         continue
       all_stats.append(run_job(job, root, backend, image_size, envs_cache))
   return all_stats
+
+
+ONLY = ("host", "device")
+
+
+def _only(jobs: list[Job], only: str | None) -> list[Job]:
+  if only is None:
+    return jobs
+  if only not in ONLY:
+    raise ValueError(f"only must be one of {ONLY} or None, got {only!r}")
+  from ucag_jax.data import device_generate  # noqa: PLC0415
+  dev, host = device_generate.split_jobs(jobs)
+  return dev if only == "device" else host
 
 
 def report(stats: list[dict]) -> str:
@@ -516,6 +545,14 @@ def main(argv=None) -> int:
   ap.add_argument("--workers", type=int, default=None, metavar="N",
                   help="generator processes filling the store together (default: one per core up to "
                        f"{MAX_WORKERS} on the C backend, 1 on MJX); not with --part")
+  ap.add_argument("--device-batch", type=int, default=None, metavar="B",
+                  help="MJX: make the shards of the tasks planned once on the device, B episodes per jitted "
+                       "chunk (e.g. 4096 on a GPU); the re-planned tasks (gr1 handover_object) go to --workers "
+                       "C processes beside it (default: the spare cores)")
+  ap.add_argument("--render-chunk", type=int, default=None, metavar="N",
+                  help="with --device-batch: frames per rendering call (default 512)")
+  ap.add_argument("--only", choices=ONLY, default=None,
+                  help="make only the shards of the tasks the device path does not (host) / does (device) run")
   ap.add_argument("--action-noise", type=float, default=None, metavar="RAD",
                   help="sigma of the noise on the executed arm targets of the noisy share, labels stay the "
                        f"expert's (recovery demonstrations; default {DEFAULT_MIXTURE.action_noise_rad}; 0: none)")
@@ -553,10 +590,36 @@ def main(argv=None) -> int:
     ap.error(f"--workers must be >= 1, got {args.workers}")
   if part is not None and (args.workers or 1) > 1:
     ap.error("--workers starts the --part processes itself: give one or the other")
-  workers = 1 if part is not None else (args.workers or default_workers(args.backend))
   t0 = time.perf_counter()
   kw = dict(embodiments=embs, episodes=mix, per_shard=args.per_shard, scale=args.scale, backend=args.backend,
             image_size=args.image_size, tasks=tasks, first_part=args.first_part)
+  if args.device_batch is not None:
+    if args.device_batch < 1:
+      ap.error(f"--device-batch must be >= 1, got {args.device_batch}")
+    if args.backend not in (None, "mjx"):
+      ap.error(f"--device-batch runs the experts on MJX; got --backend {args.backend}")
+    if part is not None or args.only is not None:
+      ap.error("--device-batch runs one device process per store: not with --part or --only")
+    if args.render_chunk is not None and args.render_chunk < 1:
+      ap.error(f"--render-chunk must be >= 1, got {args.render_chunk}")
+    cli = list(argv if argv is not None else sys.argv[1:])
+    for flag in ("--workers", "--device-batch", "--render-chunk", "--backend"):
+      cli = _without_flag(cli, flag)
+    kw.pop("backend")
+    from ucag_jax.data import device_generate  # noqa: PLC0415
+    try:
+      stats = device_generate.generate_with_device(args.out, args.device_batch,
+                                                   args.workers or device_generate.spare_workers(), cli,
+                                                   progress=not args.no_progress, render_chunk=args.render_chunk,
+                                                   **kw)
+    except RuntimeError as e:
+      print(f"[data] error: {e}", file=sys.stderr)
+      return 1
+    print(report(stats))
+    print(f"\nstore: {args.out}  ({time.perf_counter() - t0:.0f} s; device path on mjx, host-planned tasks on c)")
+    return 0
+  kw["only"] = args.only
+  workers = 1 if part is not None else (args.workers or default_workers(args.backend))
   if workers > 1:
     cli = [a for a in (argv if argv is not None else sys.argv[1:])]
     cli = _without_flag(cli, "--workers")

@@ -117,6 +117,41 @@ class ChunkRecord:
   params: object
   start_noise_rad: float
 
+  _PER_FRAME = ("qpos", "ctrl_80", "mocap_pos", "mocap_quat")
+
+  def take(self, rows: Sequence[int]) -> "ChunkRecord":
+    """The rows ``rows`` (indices), copied, their buffers cut to the longest of their episodes (a kept
+    episode's record without the rest of its chunk)."""
+    rows = np.asarray(rows, np.int64)
+    T = int(self.n_frames[rows].max()) if len(rows) else 1
+    cut = {k: getattr(self, k)[rows, :T].copy() for k in self._PER_FRAME}
+    return dataclasses.replace(self, seeds=self.seeds[rows], task=self.task[rows],
+                               action_noise_rad=self.action_noise_rad[rows], success=self.success[rows],
+                               n_frames=self.n_frames[rows], success_step=self.success_step[rows],
+                               label_arm=self.label_arm[rows, :max(T - 1, 1)].copy(),
+                               params=jax.tree_util.tree_map(lambda x: x[rows], self.params), **cut)
+
+  @staticmethod
+  def concat(records: Sequence["ChunkRecord"]) -> "ChunkRecord":
+    """The rows of ``records`` one after another (buffers padded with zeros to the longest; one start σ)."""
+    if not records:
+      raise ValueError("concat: no records")
+    if len({r.start_noise_rad for r in records}) != 1:
+      raise ValueError("concat: the records have different start-pose sigmas")
+    T = max(r.qpos.shape[1] for r in records)
+
+    def pad(x, n):
+      return np.concatenate([x, np.zeros((x.shape[0], n - x.shape[1]) + x.shape[2:], x.dtype)], axis=1)
+
+    cat = lambda name, n=None: np.concatenate([getattr(r, name) if n is None else pad(getattr(r, name), n)  # noqa: E731
+                                               for r in records])
+    return ChunkRecord(seeds=cat("seeds"), task=cat("task"), action_noise_rad=cat("action_noise_rad"),
+                       success=cat("success"), n_frames=cat("n_frames"), success_step=cat("success_step"),
+                       qpos=cat("qpos", T), ctrl_80=cat("ctrl_80", T), mocap_pos=cat("mocap_pos", T),
+                       mocap_quat=cat("mocap_quat", T), label_arm=cat("label_arm", max(T - 1, 1)),
+                       params=jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *[r.params for r in records]),
+                       start_noise_rad=records[0].start_noise_rad)
+
 
 class DeviceExpert:
   """The scripted experts of one embodiment's device tasks on MJX (module docstring).
