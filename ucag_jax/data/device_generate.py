@@ -81,7 +81,7 @@ class _Shard:
 
 def generate_device(root, jobs: Sequence[gen.Job], device_batch: int, image_size: int = 64,
                     render_chunk: int | None = None, progress: bool = True, timings: dict | None = None,
-                    max_steps: int | None = None) -> list[dict]:
+                    max_steps: int | None = None, write_workers: int = 0) -> list[dict]:
   """Make the device jobs' shards under ``root`` (module docstring); returns their statistics.
 
   Args:
@@ -93,11 +93,12 @@ def generate_device(root, jobs: Sequence[gen.Job], device_batch: int, image_size
     timings: a dict to add wall seconds to: ``rollout`` (reset, plan, loop, to the host), ``render``
       (frames and episodes), ``write`` (shards and statistics).
     max_steps: cut every episode at this many steps (tests; an episode cut short is a failure).
+    write_workers: processes that compress and write the shards while the device goes on (0: this one);
+      HDF5's gzip runs under h5py's global lock, so threads would not help.
 
   Raises:
     ValueError: ``device_batch`` < 1, or a job whose task the device path does not run.
   """
-  from ucag_jax.experts import device  # noqa: PLC0415
   from ucag_jax.experts import episodes as episodes_lib  # noqa: PLC0415
   from ucag_jax.data import store  # noqa: PLC0415
   if int(device_batch) < 1:
@@ -111,19 +112,49 @@ def generate_device(root, jobs: Sequence[gen.Job], device_batch: int, image_size
   timings = {} if timings is None else timings
   stats = []
   by_emb: dict[str, list[gen.Job]] = collections.OrderedDict()
+  tasks_of: dict[str, tuple[str, ...]] = {}
   for j in dev:
+    tasks_of[j.embodiment] = tuple(dict.fromkeys(tasks_of.get(j.embodiment, ()) + (j.task,)))
     if gen._shard_done(root, j):
       stats.append(json.loads(gen._stats_path(root, j.shard).read_text()))
     else:
       by_emb.setdefault(j.embodiment, []).append(j)
-  for emb, emb_jobs in by_emb.items():
-    tasks = tuple(dict.fromkeys(j.task for j in emb_jobs))
-    kw = {} if render_chunk is None else {"render_chunk": int(render_chunk)}
-    dx = device.DeviceExpert(emb, tasks, image_size=image_size, **kw)
-    for sigma, group in _by_start_noise(emb_jobs).items():
-      stats += _fill(dx, root, group, sigma, int(device_batch), progress, timings, max_steps, store,
-                     episodes_lib)
+  pool = None
+  if int(write_workers) > 0 and by_emb:
+    import concurrent.futures  # noqa: PLC0415
+    import multiprocessing  # noqa: PLC0415
+    ctx = multiprocessing.get_context("spawn")  # a fork of a process holding an accelerator is unsafe
+    pool = (concurrent.futures.ProcessPoolExecutor(int(write_workers), mp_context=ctx, initializer=_cpu_only), [])
+  try:
+    for emb, emb_jobs in by_emb.items():
+      dx = device_expert(emb, tasks_of[emb], image_size, render_chunk)
+      for sigma, group in _by_start_noise(emb_jobs).items():
+        stats += _fill(dx, root, group, sigma, int(device_batch), progress, timings, max_steps, store,
+                       episodes_lib, pool)
+    if pool is not None:
+      t0 = time.perf_counter()
+      for f in pool[1]:
+        f.result()  # a failed write raises here
+      timings["write"] = timings.get("write", 0.0) + time.perf_counter() - t0
+  finally:
+    if pool is not None:
+      pool[0].shutdown(wait=True)
   return stats
+
+
+_EXPERTS: dict = {}
+
+
+def device_expert(embodiment: str, tasks: tuple[str, ...], image_size: int = 64,
+                  render_chunk: int | None = None):
+  """The :class:`~ucag_jax.experts.device.DeviceExpert` of these tasks, one per process and settings: its
+  compiled programs serve every later call (a resumed or second round, a benchmark's timed run)."""
+  from ucag_jax.experts import device  # noqa: PLC0415
+  key = (embodiment, tuple(tasks), int(image_size), render_chunk)
+  if key not in _EXPERTS:
+    kw = {} if render_chunk is None else {"render_chunk": int(render_chunk)}
+    _EXPERTS[key] = device.DeviceExpert(embodiment, tuple(tasks), image_size=int(image_size), **kw)
+  return _EXPERTS[key]
 
 
 def _by_start_noise(jobs: Sequence[gen.Job]) -> dict[float, list[gen.Job]]:
@@ -133,7 +164,8 @@ def _by_start_noise(jobs: Sequence[gen.Job]) -> dict[float, list[gen.Job]]:
   return out
 
 
-def _fill(dx, root, jobs, start_sigma, device_batch, progress, timings, max_steps, store, episodes_lib) -> list[dict]:
+def _fill(dx, root, jobs, start_sigma, device_batch, progress, timings, max_steps, store, episodes_lib,
+          pool) -> list[dict]:
   """Rounds of chunks until every shard of ``jobs`` (one embodiment, one start σ) is written."""
   shards = [_Shard(j, dx.tasks.index(j.task)) for j in jobs]
   chunk = None
@@ -172,14 +204,15 @@ def _fill(dx, root, jobs, start_sigma, device_batch, progress, timings, max_step
     timings["rollout"] = timings.get("rollout", 0.0) + time.perf_counter() - t0
     for sh in shards:
       if sh.job is not None and batches_due(sh.job, sh.n_kept, sh.attempted) == 0:
-        stats.append(_write(dx, root, sh, store, episodes_lib, timings))
-        sh.job = None  # written
+        stats.append(_write(dx, root, sh, store, episodes_lib, timings, pool))
+        sh.job = None  # written (or being written by the pool)
     shards = [sh for sh in shards if sh.job is not None]
   return stats
 
 
-def _write(dx, root, sh: _Shard, store, episodes_lib, timings) -> dict:
-  """Render a finished shard's kept episodes, write it and its statistics (as ``generate.run_job``)."""
+def _write(dx, root, sh: _Shard, store, episodes_lib, timings, pool) -> dict:
+  """Render a finished shard's kept episodes, then write it and its statistics as ``generate.run_job`` does
+  (``pool``: ``(executor, futures)`` to submit the write to and list its future in, or None)."""
   job = sh.job
   t0 = time.perf_counter()
   eps = []
@@ -191,17 +224,33 @@ def _write(dx, root, sh: _Shard, store, episodes_lib, timings) -> dict:
                                       expert=dx.experts[sh.task_id])
   t1 = time.perf_counter()
   timings["render"] = timings.get("render", 0.0) + t1 - t0
-  if eps:
-    store.write_shard(root, job.shard, eps, overwrite=True)
   noisy = job.action_noise_rad > 0 and not dx.is_hand
   st = dict(embodiment=job.embodiment, task=job.task, variant=job.variant, attempted=sh.attempted,
             succeeded=sh.attempted - sh.failed, stored=len(eps), frames=int(sum(e.length for e in eps)),
             fps=float(eps[0].meta.fps) if eps else 20.0, backend="mjx", path="device",
             action_noise_rad=float(job.action_noise_rad) if noisy else 0.0,
             start_noise_rad=0.0 if dx.is_hand else float(job.start_noise_rad))
-  gen._write_json_atomic(gen._stats_path(root, job.shard), st)
+  if pool is None:
+    write_shard_and_stats(str(root), job.shard, eps, st)
+  else:
+    pool[1].append(pool[0].submit(write_shard_and_stats, str(root), job.shard, eps, st))
   timings["write"] = timings.get("write", 0.0) + time.perf_counter() - t1
   return st
+
+
+def _cpu_only() -> None:
+  """A writer process keeps JAX (if anything imports it) off the accelerator."""
+  import jax  # noqa: PLC0415
+  jax.config.update("jax_platforms", "cpu")
+
+
+def write_shard_and_stats(root: str, shard: str, episodes: list, stats: dict) -> None:
+  """The shard (if it kept any episode), then its statistics: the order ``generate._shard_done`` trusts."""
+  from ucag_jax.data import store  # noqa: PLC0415
+  root_p = pathlib.Path(root)
+  if episodes:
+    store.write_shard(root_p, shard, episodes, overwrite=True)
+  gen._write_json_atomic(gen._stats_path(root_p, shard), stats)
 
 
 def spare_workers() -> int:
@@ -211,13 +260,15 @@ def spare_workers() -> int:
 
 
 def generate_with_device(root: str | os.PathLike, device_batch: int, workers: int, cli_args: list[str],
-                         progress: bool = True, render_chunk: int | None = None, **kw) -> list[dict]:
+                         progress: bool = True, render_chunk: int | None = None, write_workers: int = 0,
+                         **kw) -> list[dict]:
   """The device path for the tasks it runs, ``workers`` C processes for the rest, in one run.
 
   ``cli_args``: the command line of the host processes (the store and the mixture; ``--backend c
-  --only host`` is added). ``kw``: :func:`~ucag_jax.data.generate.generate`'s mixture arguments and
-  ``image_size``. Returns the statistics of every shard of the mixture on disk; a failed host process
-  raises ``RuntimeError`` naming its log (after the device path finished).
+  --only host`` is added; they run JAX on the CPU, :func:`~ucag_jax.data.generate.host_only_env`).
+  ``kw``: :func:`~ucag_jax.data.generate.generate`'s mixture arguments and ``image_size``. Returns the
+  statistics of every shard of the mixture on disk; a failed host process raises ``RuntimeError`` naming
+  its log (after the device path finished).
   """
   root = pathlib.Path(root)
   keep = {k: kw[k] for k in ("embodiments", "episodes", "per_shard", "scale", "tasks", "first_part") if k in kw}
@@ -229,10 +280,11 @@ def generate_with_device(root: str | os.PathLike, device_batch: int, workers: in
     print(f"[data] {len(host_todo)} shard(s) of host-planned tasks "
           f"({', '.join(sorted({f'{j.embodiment}/{j.task}' for j in host_todo}))}) go to {n} C generator "
           f"process(es) (logs under {root}/logs/)", flush=True)
-    procs = [gen.start_part(root, i, n, cli_args + ["--backend", "c", "--only", "host"]) for i in range(n)]
+    procs = [gen.start_part(root, i, n, cli_args + ["--backend", "c", "--only", "host"], env=gen.host_only_env())
+             for i in range(n)]
   try:
     generate_device(root, dev, device_batch, image_size=kw.get("image_size", 64), render_chunk=render_chunk,
-                    progress=progress)
+                    progress=progress, write_workers=write_workers)
   finally:
     results = [(p.wait(), path) for p, path in procs]
   gen._raise_failed(results)

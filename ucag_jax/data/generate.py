@@ -419,17 +419,30 @@ def default_workers(backend: str | None = None) -> int:
   return 1 if backend == "mjx" else max(1, min(MAX_WORKERS, os.cpu_count() or 1))
 
 
-def start_part(root: str | os.PathLike, i: int, n: int, cli_args: list[str]) -> tuple[subprocess.Popen, pathlib.Path]:
+def start_part(root: str | os.PathLike, i: int, n: int, cli_args: list[str],
+               env: dict | None = None) -> tuple[subprocess.Popen, pathlib.Path]:
   """Start ``python -m ucag_jax.data.generate <cli_args> --part i/n`` in the background.
 
-  Its output goes to ``<root>/logs/part<i>of<n>.log``; returns the process and that path.
+  Its output goes to ``<root>/logs/part<i>of<n>.log``; returns the process and that path. ``env``:
+  variables set for it on top of this process's (e.g. :func:`host_only_env`).
   """
   log_path = pathlib.Path(root) / "logs" / f"part{i}of{n}.log"
   log_path.parent.mkdir(parents=True, exist_ok=True)
   cmd = [sys.executable, "-m", "ucag_jax.data.generate", *cli_args, "--part", f"{i}/{n}", "--workers", "1",
          "--no-progress"]
   with open(log_path, "w") as log:
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), log_path
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                            env=None if env is None else {**os.environ, **env}), log_path
+
+
+def host_only_env() -> dict:
+  """The variables of a C generator process beside a device process: JAX on the CPU (it would otherwise take
+  the accelerator, and most of its memory, for its rendering), with XLA's CPU fusion emitters off (see
+  :mod:`ucag_jax.sim.envs`)."""
+  flags = os.environ.get("XLA_FLAGS", "")
+  if "--xla_cpu_use_fusion_emitters" not in flags:
+    flags = (flags + " --xla_cpu_use_fusion_emitters=false").strip()
+  return {"JAX_PLATFORMS": "cpu", "XLA_FLAGS": flags}
 
 
 def wait_parts(procs: Sequence[tuple[subprocess.Popen, "str | os.PathLike"]]) -> None:
@@ -551,6 +564,9 @@ def main(argv=None) -> int:
                        "C processes beside it (default: the spare cores)")
   ap.add_argument("--render-chunk", type=int, default=None, metavar="N",
                   help="with --device-batch: frames per rendering call (default 512)")
+  ap.add_argument("--write-workers", type=int, default=0, metavar="N",
+                  help="with --device-batch: processes that compress and write the shards while the device "
+                       "goes on (default 0: the device process itself)")
   ap.add_argument("--only", choices=ONLY, default=None,
                   help="make only the shards of the tasks the device path does not (host) / does (device) run")
   ap.add_argument("--action-noise", type=float, default=None, metavar="RAD",
@@ -602,8 +618,10 @@ def main(argv=None) -> int:
       ap.error("--device-batch runs one device process per store: not with --part or --only")
     if args.render_chunk is not None and args.render_chunk < 1:
       ap.error(f"--render-chunk must be >= 1, got {args.render_chunk}")
+    if args.write_workers < 0:
+      ap.error(f"--write-workers must be >= 0, got {args.write_workers}")
     cli = list(argv if argv is not None else sys.argv[1:])
-    for flag in ("--workers", "--device-batch", "--render-chunk", "--backend"):
+    for flag in ("--workers", "--device-batch", "--render-chunk", "--backend", "--write-workers"):
       cli = _without_flag(cli, flag)
     kw.pop("backend")
     from ucag_jax.data import device_generate  # noqa: PLC0415
@@ -611,7 +629,7 @@ def main(argv=None) -> int:
       stats = device_generate.generate_with_device(args.out, args.device_batch,
                                                    args.workers or device_generate.spare_workers(), cli,
                                                    progress=not args.no_progress, render_chunk=args.render_chunk,
-                                                   **kw)
+                                                   write_workers=args.write_workers, **kw)
     except RuntimeError as e:
       print(f"[data] error: {e}", file=sys.stderr)
       return 1
