@@ -172,15 +172,16 @@ def main(argv=None) -> int:
                  f"| {r['notes']} |")
   if skipped:
     lines += ["", "skipped (budget): " + "; ".join(skipped)]
-  meta = [f"command: `python experiments/bench_demos.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
-          f"machine: {platform.machine()}, {os.cpu_count()} cores, JAX device {dev.platform} ({dev.device_kind}); "
-          f"jax {jax.__version__}", f"commit: {commit}",
-          f"date: {datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
-          f"total wall: {time.perf_counter() - t_start:.0f} s"]
-  text = "\n".join(lines + [""] + meta)
+  meta = [f"Command: `python experiments/bench_demos.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
+          f"Machine: {platform.machine()}, {os.cpu_count()} cores, JAX device {dev.platform} ({dev.device_kind}); "
+          f"jax {jax.__version__}", f"Commit: {commit}",
+          f"Date: {datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
+          f"Total wall: {time.perf_counter() - t_start:.0f} s"]
+  text = "\n".join(["  ".join(meta[:1]), *meta[1:], ""] + lines)
   print(text)
   if args.out:
-    pathlib.Path(args.out).write_text(f"# bench_demos\n\n{text}\n")
+    pathlib.Path(args.out).write_text("# bench_demos: demonstrations/minute, device path vs C generators\n\n"
+                                      + "\n".join(f"{m}  " for m in meta) + "\n\n" + "\n".join(lines) + "\n")
   return 0
 
 

@@ -34,7 +34,6 @@ import collections
 import dataclasses
 import json
 import math
-import os
 import pathlib
 import sys
 import time
@@ -42,10 +41,10 @@ from typing import Sequence
 
 import numpy as np
 
-from ucag_jax.data import generate as gen
+from ucag_jax.data import shards as shards_lib
 
 
-def split_jobs(jobs: Sequence[gen.Job]) -> tuple[list[gen.Job], list[gen.Job]]:
+def split_jobs(jobs: Sequence[shards_lib.Job]) -> tuple[list[shards_lib.Job], list[shards_lib.Job]]:
   """``(device, host)``: the jobs whose task the device path runs on its embodiment, and the others."""
   from ucag_jax.experts import device  # noqa: PLC0415
   ok = {}
@@ -57,11 +56,11 @@ def split_jobs(jobs: Sequence[gen.Job]) -> tuple[list[gen.Job], list[gen.Job]]:
   return dev, host
 
 
-def batches_due(job: gen.Job, kept: int, attempted: int) -> int:
+def batches_due(job: shards_lib.Job, kept: int, attempted: int) -> int:
   """The batches of attempts the host path (:func:`ucag_jax.data.generate.run_job`) would surely run next
   for ``job`` with ``kept`` episodes after ``attempted`` attempts (0: the shard is finished)."""
   n = job.batch or job.episodes
-  limit = gen.MAX_ATTEMPT_FACTOR * job.episodes
+  limit = shards_lib.MAX_ATTEMPT_FACTOR * job.episodes
   if kept >= job.episodes or attempted >= limit:
     return 0
   return min(math.ceil((job.episodes - kept) / n), math.ceil((limit - attempted) / n))
@@ -71,7 +70,7 @@ def batches_due(job: gen.Job, kept: int, attempted: int) -> int:
 class _Shard:
   """One shard being made: its job, its task index, the kept rows' records, its counts."""
 
-  job: gen.Job
+  job: shards_lib.Job
   task_id: int
   kept: list = dataclasses.field(default_factory=list)  # ChunkRecord s of kept rows, attempt order
   n_kept: int = 0
@@ -79,7 +78,7 @@ class _Shard:
   failed: int = 0
 
 
-def generate_device(root, jobs: Sequence[gen.Job], device_batch: int, image_size: int = 64,
+def generate_device(root, jobs: Sequence[shards_lib.Job], device_batch: int, image_size: int = 64,
                     render_chunk: int | None = None, progress: bool = True, timings: dict | None = None,
                     max_steps: int | None = None, write_workers: int = 0) -> list[dict]:
   """Make the device jobs' shards under ``root`` (module docstring); returns their statistics.
@@ -111,12 +110,12 @@ def generate_device(root, jobs: Sequence[gen.Job], device_batch: int, image_size
   root.mkdir(parents=True, exist_ok=True)
   timings = {} if timings is None else timings
   stats = []
-  by_emb: dict[str, list[gen.Job]] = collections.OrderedDict()
+  by_emb: dict[str, list[shards_lib.Job]] = collections.OrderedDict()
   tasks_of: dict[str, tuple[str, ...]] = {}
   for j in dev:
     tasks_of[j.embodiment] = tuple(dict.fromkeys(tasks_of.get(j.embodiment, ()) + (j.task,)))
-    if gen._shard_done(root, j):
-      stats.append(json.loads(gen._stats_path(root, j.shard).read_text()))
+    if shards_lib.shard_done(root, j):
+      stats.append(json.loads(shards_lib.stats_path(root, j.shard).read_text()))
     else:
       by_emb.setdefault(j.embodiment, []).append(j)
   pool = None
@@ -124,7 +123,8 @@ def generate_device(root, jobs: Sequence[gen.Job], device_batch: int, image_size
     import concurrent.futures  # noqa: PLC0415
     import multiprocessing  # noqa: PLC0415
     ctx = multiprocessing.get_context("spawn")  # a fork of a process holding an accelerator is unsafe
-    pool = (concurrent.futures.ProcessPoolExecutor(int(write_workers), mp_context=ctx, initializer=_cpu_only), [])
+    pool = (concurrent.futures.ProcessPoolExecutor(int(write_workers), mp_context=ctx, initializer=_cpu_only), [],
+            int(write_workers))
   try:
     for emb, emb_jobs in by_emb.items():
       dx = device_expert(emb, tasks_of[emb], image_size, render_chunk)
@@ -157,8 +157,8 @@ def device_expert(embodiment: str, tasks: tuple[str, ...], image_size: int = 64,
   return _EXPERTS[key]
 
 
-def _by_start_noise(jobs: Sequence[gen.Job]) -> dict[float, list[gen.Job]]:
-  out: dict[float, list[gen.Job]] = {}
+def _by_start_noise(jobs: Sequence[shards_lib.Job]) -> dict[float, list[shards_lib.Job]]:
+  out: dict[float, list[shards_lib.Job]] = {}
   for j in jobs:
     out.setdefault(float(j.start_noise_rad), []).append(j)
   return out
@@ -212,7 +212,7 @@ def _fill(dx, root, jobs, start_sigma, device_batch, progress, timings, max_step
 
 def _write(dx, root, sh: _Shard, store, episodes_lib, timings, pool) -> dict:
   """Render a finished shard's kept episodes, then write it and its statistics as ``generate.run_job`` does
-  (``pool``: ``(executor, futures)`` to submit the write to and list its future in, or None)."""
+  (``pool``: ``(executor, futures, workers)`` to submit the write to and list its future in, or None)."""
   job = sh.job
   t0 = time.perf_counter()
   eps = []
@@ -233,7 +233,10 @@ def _write(dx, root, sh: _Shard, store, episodes_lib, timings, pool) -> dict:
   if pool is None:
     write_shard_and_stats(str(root), job.shard, eps, st)
   else:
-    pool[1].append(pool[0].submit(write_shard_and_stats, str(root), job.shard, eps, st))
+    futures = pool[1]
+    while sum(not f.done() for f in futures) >= 2 * pool[2]:  # bounded host memory
+      next(f for f in futures if not f.done()).result()
+    futures.append(pool[0].submit(write_shard_and_stats, str(root), job.shard, eps, st))
   timings["write"] = timings.get("write", 0.0) + time.perf_counter() - t1
   return st
 
@@ -250,42 +253,4 @@ def write_shard_and_stats(root: str, shard: str, episodes: list, stats: dict) ->
   root_p = pathlib.Path(root)
   if episodes:
     store.write_shard(root_p, shard, episodes, overwrite=True)
-  gen._write_json_atomic(gen._stats_path(root_p, shard), stats)
-
-
-def spare_workers() -> int:
-  """C generator processes beside the device path: one per core but one (the device's), from 1 to
-  :data:`~ucag_jax.data.generate.MAX_WORKERS`."""
-  return max(1, min(gen.MAX_WORKERS, (os.cpu_count() or 1) - 1))
-
-
-def generate_with_device(root: str | os.PathLike, device_batch: int, workers: int, cli_args: list[str],
-                         progress: bool = True, render_chunk: int | None = None, write_workers: int = 0,
-                         **kw) -> list[dict]:
-  """The device path for the tasks it runs, ``workers`` C processes for the rest, in one run.
-
-  ``cli_args``: the command line of the host processes (the store and the mixture; ``--backend c
-  --only host`` is added; they run JAX on the CPU, :func:`~ucag_jax.data.generate.host_only_env`).
-  ``kw``: :func:`~ucag_jax.data.generate.generate`'s mixture arguments and ``image_size``. Returns the
-  statistics of every shard of the mixture on disk; a failed host process raises ``RuntimeError`` naming
-  its log (after the device path finished).
-  """
-  root = pathlib.Path(root)
-  keep = {k: kw[k] for k in ("embodiments", "episodes", "per_shard", "scale", "tasks", "first_part") if k in kw}
-  dev, host = split_jobs(gen.plan_jobs(**keep))
-  host_todo = [j for j in host if not gen._shard_done(root, j)]
-  procs = []
-  if host_todo:
-    n = max(1, min(int(workers), len(host_todo)))
-    print(f"[data] {len(host_todo)} shard(s) of host-planned tasks "
-          f"({', '.join(sorted({f'{j.embodiment}/{j.task}' for j in host_todo}))}) go to {n} C generator "
-          f"process(es) (logs under {root}/logs/)", flush=True)
-    procs = [gen.start_part(root, i, n, cli_args + ["--backend", "c", "--only", "host"], env=gen.host_only_env())
-             for i in range(n)]
-  try:
-    generate_device(root, dev, device_batch, image_size=kw.get("image_size", 64), render_chunk=render_chunk,
-                    progress=progress, write_workers=write_workers)
-  finally:
-    results = [(p.wait(), path) for p, path in procs]
-  gen._raise_failed(results)
-  return gen.on_disk(root, **keep)[0]
+  shards_lib.write_json_atomic(shards_lib.stats_path(root_p, shard), stats)

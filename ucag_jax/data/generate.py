@@ -76,6 +76,10 @@ import time
 from typing import Sequence
 
 from ucag_jax import _parts
+from ucag_jax.data.shards import MAX_ATTEMPT_FACTOR, Job
+from ucag_jax.data.shards import shard_done as _shard_done
+from ucag_jax.data.shards import stats_path as _stats_path
+from ucag_jax.data.shards import write_json_atomic as _write_json_atomic
 
 import numpy as np
 
@@ -84,7 +88,6 @@ DEFAULT_EMBODIMENTS = ("panda", "aloha", "gr1", "human_hand")
 DEFAULT_EPISODES = 8  # per task and variant of a uniform mixture (``--episodes N``)
 DEFAULT_PER_SHARD = 8
 MAX_WORKERS = 4  # default generator processes at most (each holds ~2 GB: its own compiled programs)
-MAX_ATTEMPT_FACTOR = 3  # give up on a shard after this many times its size in attempts
 NOISE_VARIANT = "noise"  # the shards of noise-injected demonstrations
 
 
@@ -164,32 +167,6 @@ DEFAULT_MIXTURE = Mixture(
 )
 
 
-@dataclasses.dataclass(frozen=True)
-class Job:
-  """One shard to make: ``episodes`` successful demos of one task on one embodiment."""
-
-  embodiment: str
-  task: str
-  variant: str  # "", "nodepth" or "noise"
-  part: int
-  episodes: int
-  action_noise_rad: float = 0.0
-  start_noise_rad: float = 0.0
-  batch: int = 0  # episodes per rollout batch (0: ``episodes``); one size per task: one compile
-
-  @property
-  def shard(self) -> str:
-    v = f"-{self.variant}" if self.variant else ""
-    return f"{self.embodiment}__{self.task}{v}__{self.part:03d}.h5"
-
-  def seed(self, attempt: int) -> int:
-    """A distinct, stable seed per (shard, attempt)."""
-    h = 0
-    for ch in self.shard:
-      h = (h * 131 + ord(ch)) % 2_000_003
-    return h * 10_000 + attempt
-
-
 def _as_mixture(episodes: "int | Mixture") -> Mixture:
   """An int is a uniform mixture of that many episodes per task, clean, from home."""
   return episodes if isinstance(episodes, Mixture) else Mixture(episodes=int(episodes))
@@ -248,32 +225,6 @@ def _warn_once(msg: str) -> None:
   if msg not in _WARNED:
     _WARNED.add(msg)
     print(msg, file=sys.stderr, flush=True)
-
-
-def _stats_path(root: pathlib.Path, shard: str) -> pathlib.Path:
-  return root / "stats" / f"{shard}.json"
-
-
-def _shard_done(root: pathlib.Path, job: Job) -> bool:
-  """The shard is complete on disk, or was given up on (no episode stored), with its statistics
-  saved, and it was made the way ``job`` asks (same action and start noise: a shard of an
-  older recipe under the same name is made again)."""
-  from ucag_jax.data import store
-  sp = _stats_path(root, job.shard)
-  if not sp.exists():
-    return False
-  st = json.loads(sp.read_text())
-  if (not np.isclose(st.get("action_noise_rad", 0.0), job.action_noise_rad)
-      or not np.isclose(st.get("start_noise_rad", 0.0), job.start_noise_rad)):
-    return False
-  return store.shard_complete(root, job.shard) or st["stored"] == 0
-
-
-def _write_json_atomic(path: pathlib.Path, obj) -> None:
-  path.parent.mkdir(parents=True, exist_ok=True)
-  tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
-  tmp.write_text(json.dumps(obj, indent=1))
-  os.replace(tmp, path)
 
 
 def run_job(job: Job, root: pathlib.Path, backend: str | None, image_size: int, envs_cache: dict) -> dict:
@@ -365,6 +316,45 @@ def _only(jobs: list[Job], only: str | None) -> list[Job]:
   from ucag_jax.data import device_generate  # noqa: PLC0415
   dev, host = device_generate.split_jobs(jobs)
   return dev if only == "device" else host
+
+
+def spare_workers() -> int:
+  """C generator processes beside the device path: one per core but one (the device's), from 1 to
+  :data:`MAX_WORKERS`."""
+  return max(1, min(MAX_WORKERS, (os.cpu_count() or 1) - 1))
+
+
+def generate_with_device(root: str | os.PathLike, device_batch: int, workers: int, cli_args: list[str],
+                         progress: bool = True, render_chunk: int | None = None, write_workers: int = 0,
+                         **kw) -> list[dict]:
+  """The device path for the tasks it runs, ``workers`` C processes for the rest, in one run.
+
+  ``cli_args``: the command line of the host processes (the store and the mixture; ``--backend c
+  --only host`` is added; they run JAX on the CPU, :func:`host_only_env`).
+  ``kw``: :func:`generate`'s mixture arguments and ``image_size``. Returns the statistics of every shard
+  of the mixture on disk; a failed host process raises ``RuntimeError`` naming its log (after the device
+  path finished).
+  """
+  from ucag_jax.data import device_generate  # noqa: PLC0415
+  root = pathlib.Path(root)
+  keep = {k: kw[k] for k in ("embodiments", "episodes", "per_shard", "scale", "tasks", "first_part") if k in kw}
+  dev, host = device_generate.split_jobs(plan_jobs(**keep))
+  host_todo = [j for j in host if not _shard_done(root, j)]
+  procs = []
+  if host_todo:
+    n = max(1, min(int(workers), len(host_todo)))
+    print(f"[data] {len(host_todo)} shard(s) of host-planned tasks "
+          f"({', '.join(sorted({f'{j.embodiment}/{j.task}' for j in host_todo}))}) go to {n} C generator "
+          f"process(es) (logs under {root}/logs/)", flush=True)
+    procs = [start_part(root, i, n, cli_args + ["--backend", "c", "--only", "host"], env=host_only_env())
+             for i in range(n)]
+  try:
+    device_generate.generate_device(root, dev, device_batch, image_size=kw.get("image_size", 64),
+                                    render_chunk=render_chunk, progress=progress, write_workers=write_workers)
+  finally:
+    results = [(p.wait(), path) for p, path in procs]
+  _raise_failed(results)
+  return on_disk(root, **keep)[0]
 
 
 def report(stats: list[dict]) -> str:
@@ -624,12 +614,10 @@ def main(argv=None) -> int:
     for flag in ("--workers", "--device-batch", "--render-chunk", "--backend", "--write-workers"):
       cli = _without_flag(cli, flag)
     kw.pop("backend")
-    from ucag_jax.data import device_generate  # noqa: PLC0415
     try:
-      stats = device_generate.generate_with_device(args.out, args.device_batch,
-                                                   args.workers or device_generate.spare_workers(), cli,
-                                                   progress=not args.no_progress, render_chunk=args.render_chunk,
-                                                   write_workers=args.write_workers, **kw)
+      stats = generate_with_device(args.out, args.device_batch, args.workers or spare_workers(), cli,
+                                   progress=not args.no_progress, render_chunk=args.render_chunk,
+                                   write_workers=args.write_workers, **kw)
     except RuntimeError as e:
       print(f"[data] error: {e}", file=sys.stderr)
       return 1

@@ -220,9 +220,9 @@ class DeviceExpert:
                                    jnp.float32(0.0), task_id)
 
   def _observe(self, state):
-    """The expert's observation: anchors, frames, Jacobian, camera poses (the images are unused: XLA drops them)."""
+    """The expert's observation: anchors, frames, Jacobian, camera poses; no images (it reads none)."""
     env = self.env
-    return env.observe_one(state.qpos, *env.engine.poses(env.sys, state.physics))[0]
+    return env.observe_one(state.qpos, *env.engine.poses(env.sys, state.physics), render_views=False)[0]
 
   def _anchors(self, state, obs):
     """``p0, p1 (2, 3)`` world: the observation's for robots, the hand's keypoint FK (both rows) for the hand."""
@@ -446,9 +446,9 @@ class DeviceExpert:
 
   def episode_run(self, rec: ChunkRecord, rows: Sequence[int], task_id: int, keep_failed: bool = False) -> ExpertRun:
     """The :class:`~ucag_jax.experts.rollout.ExpertRun` of ``rows`` of ``rec`` (all of task ``task_id``), their
-    frames rendered, trimmed to the longest of them: what :func:`~ucag_jax.experts.episodes.to_episodes`
-    takes with ``self.task_envs[task_id]``. ``keep_failed``: mark every row a success (to inspect a truncated
-    run); by default only the rows' successes become episodes.
+    frames rendered (zeros past each one's end, to a multiple of :data:`STEP_BUCKET` frames): what
+    :func:`~ucag_jax.experts.episodes.to_episodes` takes with ``self.task_envs[task_id]``. ``keep_failed``: mark
+    every row a success (to inspect a truncated run); by default only the rows' successes become episodes.
     """
     rows = np.asarray(rows, np.int64)
     if not len(rows):
@@ -456,10 +456,15 @@ class DeviceExpert:
     if np.any(rec.task[rows] != task_id):
       raise ValueError(f"rows {rows[rec.task[rows] != task_id].tolist()} are not of task {task_id}")
     n = rec.n_frames[rows]
-    T = int(n.max())
-    frames = {"qpos": rec.qpos[rows, :T].astype(np.float64), "ctrl_80": rec.ctrl_80[rows, :T].astype(np.float64),
-              "mocap_pos": rec.mocap_pos[rows, :T].astype(np.float64),
-              "mocap_quat": rec.mocap_quat[rows, :T].astype(np.float64)}
+    # Frames padded (zeros) to a bucket of STEP_BUCKET: to_episodes' jitted label maps see few shapes
+    # (a compile per shape), and trims each episode to its n_frames.
+    T = math.ceil(int(n.max()) / STEP_BUCKET) * STEP_BUCKET
+
+    def cut(x):
+      x = x[rows, :T].astype(np.float64)
+      return np.concatenate([x, np.zeros((len(rows), T - x.shape[1]) + x.shape[2:])], axis=1)
+
+    frames = {k: cut(getattr(rec, k)) for k in ("qpos", "ctrl_80", "mocap_pos", "mocap_quat")}
     sel = np.concatenate([np.stack([np.full(k, j), np.arange(k)], 1) for j, k in enumerate(n)])  # (N, 2) live frames
     flat = self.render(frames["qpos"][sel[:, 0], sel[:, 1]], frames["mocap_pos"][sel[:, 0], sel[:, 1]],
                        frames["mocap_quat"][sel[:, 0], sel[:, 1]])
@@ -472,7 +477,8 @@ class DeviceExpert:
       if not np.all(rec.action_noise_rad[rows] > 0):
         raise ValueError("episode_run: rows of one run must be all noisy or all clean (the label_80 frames)")
       label = frames["ctrl_80"][:, 1:].copy()  # off the arm slots: the targets in force after each step
-      label[:, :, self.arm_slots] = rec.label_arm[rows, :T - 1]
+      lab = rec.label_arm[rows, :T - 1]
+      label[:, :lab.shape[1], self.arm_slots] = lab
       frames["label_80"] = label
     params = jax.tree_util.tree_map(lambda x: x[rows], rec.params).inner()
     sigma = float(rec.action_noise_rad[rows].max()) if noisy else 0.0

@@ -450,7 +450,7 @@ class Env:
     return self.observe_one(qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat)[0]
 
   def observe_one(self, qpos, geom_xpos, geom_xmat, cam_xpos, cam_xmat, *, view0_delta=None, K0=None,
-                  geom_rgba=None, lights=None) -> tuple[Obs, jax.Array]:
+                  geom_rgba=None, lights=None, render_views: bool = True) -> tuple[Obs, jax.Array]:
     """One environment's :class:`Obs` from its poses (pure; vmap it), with optional overrides.
 
     Args:
@@ -460,6 +460,8 @@ class Env:
         perturbed camera); K0: ``(3, 3)`` view 0's intrinsics instead of the model's.
       geom_rgba: ``(G, 4)`` geom colours instead of the model's; lights: a
         :class:`render.Lights` instead of the render config's.
+      render_views: False: no ray casting; ``rgb``, ``depth_m`` and the geom ids
+        are zeros (a controller that reads only the geometry, e.g. the device expert's loop).
 
     Returns:
       the :class:`Obs` and the views' geom-id images ``(K, S, S)`` int32.
@@ -491,9 +493,14 @@ class Env:
       Ks = Ks.at[0].set(jnp.asarray(K0, Ks.dtype))
     rm = self.render_model if geom_rgba is None else self.render_model.replace(geom_rgba=geom_rgba)
     rcfg = self.render_config if lights is None else self.render_config.replace(lights=lights)
-    frames = jax.vmap(lambda T, K: render.render(rm, rcfg,
-                                                 geom_xpos.astype(jnp.float32), geom_xmat.astype(jnp.float32),
-                                                 T.astype(jnp.float32), K.astype(jnp.float32)))(T_wc, Ks)
+    if render_views:
+      frames = jax.vmap(lambda T, K: render.render(rm, rcfg,
+                                                   geom_xpos.astype(jnp.float32), geom_xmat.astype(jnp.float32),
+                                                   T.astype(jnp.float32), K.astype(jnp.float32)))(T_wc, Ks)
+    else:
+      S, nK = self.image_size, len(self.camera_ids)
+      frames = render.Frame(rgb=jnp.zeros((nK, S, S, 3), jnp.uint8), depth_m=jnp.zeros((nK, S, S), jnp.float32),
+                            geom_id=jnp.zeros((nK, S, S), jnp.int32))
     obs = Obs(rgb=frames.rgb, depth_m=frames.depth_m, view_mask=jnp.ones(len(self.camera_ids), bool),
               proprio=state80, proprio_mask=jnp.asarray(self.robot.command_mask),
               T_world_cam=T_wc, T_base_cam=jax.vmap(lambda T: geometry.se3_compose(T_base_world, T))(T_wc),
