@@ -2,13 +2,17 @@
 
 Tolerance (the slow test): the device path runs MJX in float32, the C
 generator C MuJoCo in float64, on the same seeds, layouts, start poses,
-plans and noise draws. The start frame agrees to float32 rounding (1e-5);
-over an episode the two physics drift apart by contact and solver rounding,
-and the closed-loop expert carries that drift into its commands:
-:data:`ATOL_M` on anchors and object positions, :data:`ATOL_RAD` on joint
-commands and proprioception, over the frames both episodes have, and the
-lengths (the step where success has settled) within :data:`LENGTH_TOL`
-frames. Measured on panda pick_cube (record in the commit that set them).
+plans and noise draws. The first :data:`FIRST` frames agree to float32
+rounding (:data:`FIRST_ATOL`); over the episode the two physics drift
+apart (contact and solver rounding, float32) and the closed-loop expert
+carries the drift into its commands: :data:`ATOL_M` on the anchors,
+:data:`ATOL_RAD` on the joint commands, proprioception and Jacobian, over
+the frames both have, and the lengths (the step where success settles)
+within :data:`LENGTH_TOL` frames. Measured on panda pick_cube, 3 episodes
+(one noise-injected), 16 px, 2026-12 (2-core CPU): lengths equal (57-58
+frames); first 9 frames anchors <= 5e-7 m, commands <= 5e-6 rad; whole
+episode anchors <= 2.0e-3 m, commands <= 2.2e-3 rad, proprio <= 2.5e-3,
+J <= 3.7e-3, T_base_cam <= 4e-3; < 1 % of pixels differ.
 """
 
 import numpy as np
@@ -20,9 +24,10 @@ from ucag_jax.experts import device
 
 S = 16
 ATOL_M = 5e-3
-ATOL_RAD = 2e-2
-LENGTH_TOL = 4
+ATOL_RAD = 1e-2
+LENGTH_TOL = 2
 FIRST = 9  # frames compared tightly
+FIRST_ATOL = 1e-5
 
 
 def test_which_tasks_stay_on_the_host():
@@ -98,7 +103,7 @@ def test_action_noise_is_the_host_paths_stream():
   np.testing.assert_array_equal(z[1], host[:, dx.arm_slots].astype(np.float32))
 
 
-@pytest.mark.slow  # ~4 min on a 2-core CPU: the MJX episode loop of the panda scene compiles for minutes
+@pytest.mark.slow  # ~3 min on a 2-core CPU: the MJX episode loop of the panda scene compiles for minutes
 def test_device_shards_equal_the_c_generators_and_load(tmp_path):
   """panda pick_cube, a clean shard of 2 and a noisy shard of 1, random starts: the device path's shards
   against the C generator's shards of the same jobs (same seeds), then read by the store, loader, inspect."""
@@ -107,7 +112,7 @@ def test_device_shards_equal_the_c_generators_and_load(tmp_path):
   assert sorted((j.variant, j.episodes) for j in jobs) == [("", 2), ("noise", 1)]
   timings = {}
   stats = device_generate.generate_device(tmp_path / "dev", jobs, device_batch=8, image_size=S,
-                                          progress=False, timings=timings)
+                                          progress=False, timings=timings, write_workers=1)
   assert {s["path"] for s in stats} == {"device"} and set(timings) == {"rollout", "render", "write"}
   for j in jobs:
     generate.run_job(j, tmp_path / "c", "c", S, {})
@@ -126,12 +131,13 @@ def test_device_shards_equal_the_c_generators_and_load(tmp_path):
     np.testing.assert_allclose(a.command[0], b.command[0], atol=1e-5)
     n = min(a.length, b.length)
     for name, tol in (("p0_world", ATOL_M), ("p1_world", ATOL_M), ("command", ATOL_RAD), ("proprio", ATOL_RAD),
-                      ("gripper", ATOL_RAD), ("J", ATOL_RAD), ("T_base_cam", ATOL_M)):
+                      ("gripper", ATOL_RAD), ("J", ATOL_RAD), ("T_base_cam", ATOL_RAD)):
       x, y = getattr(a, name)[:n], getattr(b, name)[:n]
-      np.testing.assert_allclose(x[:FIRST], y[:FIRST], atol=tol / 5, err_msg=f"{name}, first frames")
+      np.testing.assert_allclose(x[:FIRST], y[:FIRST], atol=FIRST_ATOL, err_msg=f"{name}, first frames")
       np.testing.assert_allclose(x, y, atol=tol, err_msg=name)
     np.testing.assert_array_equal(np.isinf(a.depth_m[:FIRST]), np.isinf(b.depth_m[:FIRST]))
     assert a.rgb.shape == b.rgb.shape and np.abs(a.rgb[0].astype(int) - b.rgb[0]).max() <= 2
+    assert (a.rgb[:n] != b.rgb[:n]).mean() < 0.05
   assert matched >= 2
   # The store reads, resumes, reports, loads and inspects like any other.
   assert all(store.shard_complete(tmp_path / "dev", j.shard) for j in jobs)
