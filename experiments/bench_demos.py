@@ -20,8 +20,11 @@ store under a temporary folder, for the same embodiment and tasks:
   by then / seconds since the start (startup and compiles included), and
   "steady" from the first shard written to the stop.
 
-``--budget-s``: the whole run's wall limit; a configuration whose estimate
-(the last one's time) would pass it is skipped and named. The defaults are a
+``--budget-s``: the whole run's wall limit. The C configurations run first,
+then the device batch sizes, smallest first, each estimated from the last
+one's time scaled by the batch ratio; one whose estimate would pass the
+limit is skipped and named. ``--out`` is rewritten after every row, so a
+run cut off keeps what it measured. The defaults are a
 CPU smoke run (tiny batch, one process, 16-pixel images); on a GPU give
 e.g. ``--device-batches 1024,4096 --cpu-workers 4,15 --image-size 64``.
 """
@@ -117,6 +120,35 @@ def bench_cpu(root: pathlib.Path, embodiment: str, tasks: tuple[str, ...], worke
               attempted=None, wall_s=wall, per_min=60.0 * stored / wall, notes=notes)
 
 
+def _write_record(args, argv, tasks, rows, skipped, t_start, echo: bool = False) -> None:
+  """The table with the command, machine, commit and date; printed (``echo``) and written to ``--out``."""
+  import jax  # noqa: PLC0415
+  commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                          cwd=pathlib.Path(__file__).parent).stdout.strip()
+  dev = jax.devices()[0]
+  lines = [f"embodiment {args.embodiment}, tasks {', '.join(tasks)}; image {args.image_size} px; "
+           f"{PER_SHARD} per shard; default mixture noise (start sigma "
+           f"{_mixture(1, args.embodiment).start_noise_rad}, 1/3 noisy)", "",
+           "| path | config | stored | attempted | wall s | demos/min | notes |", "|---|---|---|---|---|---|---|"]
+  for r in rows:
+    att = "-" if r["attempted"] is None else r["attempted"]
+    lines.append(f"| {r['path']} | {r['config']} | {r['stored']} | {att} | {r['wall_s']:.1f} | {r['per_min']:.1f} "
+                 f"| {r['notes']} |")
+  if skipped:
+    lines += ["", "skipped (budget): " + "; ".join(skipped)]
+  meta = [f"Command: `python experiments/bench_demos.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
+          f"Machine: {platform.machine()}, {os.cpu_count()} cores, JAX device {dev.platform} ({dev.device_kind}); "
+          f"jax {jax.__version__}", f"Commit: {commit}",
+          f"Date: {datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
+          f"Total wall: {time.perf_counter() - t_start:.0f} s"]
+  text = "\n".join(["  ".join(meta[:1]), *meta[1:], ""] + lines)
+  if echo:
+    print(text)
+  if args.out:
+    pathlib.Path(args.out).write_text("# bench_demos: demonstrations/minute, device path vs C generators\n\n"
+                                      + "\n".join(f"{m}  " for m in meta) + "\n\n" + "\n".join(lines) + "\n")
+
+
 def _ints(text: str) -> list[int]:
   return [int(x) for x in text.split(",") if x]
 
@@ -140,12 +172,14 @@ def main(argv=None) -> int:
   _jaxcache.configure()
   t_start = time.perf_counter()
   tasks = tuple(t for t in args.tasks.split(",") if t) or device.device_tasks(args.embodiment)
-  rows, skipped, last = [], [], 0.0
-  plan = [("device", b) for b in _ints(args.device_batches)] + [("cpu", w) for w in _ints(args.cpu_workers)]
+  rows, skipped, last = [], [], None  # last: (batch, seconds) of the previous device configuration
+  # The C generators first (their time is known), then the device batch sizes, smallest first: each
+  # one's estimate is the last one's time scaled by the batch ratio.
+  plan = [("cpu", w) for w in _ints(args.cpu_workers)] + [("device", b) for b in sorted(_ints(args.device_batches))]
   with tempfile.TemporaryDirectory(prefix="bench_demos_") as tmp:
     for kind, n in plan:
       left = args.budget_s - (time.perf_counter() - t_start)
-      need = args.cpu_seconds + 15 if kind == "cpu" else last
+      need = args.cpu_seconds + 15 if kind == "cpu" else (0.0 if last is None else last[1] * n / last[0])
       if need > left:
         skipped.append(f"{kind} {n} (needs ~{need:.0f} s, {left:.0f} s left)")
         continue
@@ -153,35 +187,14 @@ def main(argv=None) -> int:
       root = pathlib.Path(tmp) / f"{kind}{n}"
       if kind == "device":
         row = bench_device(root, args.embodiment, tasks, n, args.chunks, args.image_size, args.write_workers)
-        last = time.perf_counter() - t0
+        last = (n, time.perf_counter() - t0)
       else:
         row = bench_cpu(root, args.embodiment, tasks, n, min(args.cpu_seconds, left - 15), args.image_size)
       rows.append(row)
       print(f"[bench_demos] {row['path']} {row['config']}: {row['stored']} stored in {row['wall_s']:.1f} s "
             f"= {row['per_min']:.1f}/min ({row['notes']})", flush=True)
-  commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                          cwd=pathlib.Path(__file__).parent).stdout.strip()
-  dev = jax.devices()[0]
-  lines = [f"embodiment {args.embodiment}, tasks {', '.join(tasks)}; image {args.image_size} px; "
-           f"{PER_SHARD} per shard; default mixture noise (start sigma "
-           f"{_mixture(1, args.embodiment).start_noise_rad}, 1/3 noisy)", "",
-           "| path | config | stored | attempted | wall s | demos/min | notes |", "|---|---|---|---|---|---|---|"]
-  for r in rows:
-    att = "-" if r["attempted"] is None else r["attempted"]
-    lines.append(f"| {r['path']} | {r['config']} | {r['stored']} | {att} | {r['wall_s']:.1f} | {r['per_min']:.1f} "
-                 f"| {r['notes']} |")
-  if skipped:
-    lines += ["", "skipped (budget): " + "; ".join(skipped)]
-  meta = [f"Command: `python experiments/bench_demos.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
-          f"Machine: {platform.machine()}, {os.cpu_count()} cores, JAX device {dev.platform} ({dev.device_kind}); "
-          f"jax {jax.__version__}", f"Commit: {commit}",
-          f"Date: {datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
-          f"Total wall: {time.perf_counter() - t_start:.0f} s"]
-  text = "\n".join(["  ".join(meta[:1]), *meta[1:], ""] + lines)
-  print(text)
-  if args.out:
-    pathlib.Path(args.out).write_text("# bench_demos: demonstrations/minute, device path vs C generators\n\n"
-                                      + "\n".join(f"{m}  " for m in meta) + "\n\n" + "\n".join(lines) + "\n")
+      _write_record(args, argv, tasks, rows, skipped, t_start)  # so far: a run cut off keeps its rows
+  _write_record(args, argv, tasks, rows, skipped, t_start, echo=True)
   return 0
 
 
