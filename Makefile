@@ -44,13 +44,14 @@ train: $(STAMP)
 
 ## eval-mjx: closed-loop evaluation on the suites (quick by default: 1 episode per item; FULL=1: 50 episodes)
 ## CKPT= (default assets/checkpoints/reference.npz, else runs/train/stage3) SUITE=all|NAME BACKEND=c|mjx MODE=learned|analytic|oracle
-## (MODE default: what the checkpoint records, else learned); ONE_BATCH=1: each robot's items as one batch (one compile)
+## (MODE default: what the checkpoint records, else learned); each robot's items run as one batch (one compile);
+## PER_ITEM=1: one item at a time
 SUITE   ?= all
 BACKEND ?=
 MODE    ?=
 .PHONY: eval-mjx
 eval-mjx: $(STAMP)
-	$(PY) -m ucag_jax.eval --suite $(SUITE) $(if $(MODE),--mode $(MODE)) $(if $(CKPT),--ckpt $(CKPT)) $(if $(BACKEND),--backend $(BACKEND)) $(if $(FULL),--full) $(if $(ONE_BATCH),--one-batch) $(ARGS)
+	$(PY) -m ucag_jax.eval --suite $(SUITE) $(if $(MODE),--mode $(MODE)) $(if $(CKPT),--ckpt $(CKPT)) $(if $(BACKEND),--backend $(BACKEND)) $(if $(FULL),--full) $(if $(PER_ITEM),--per-item) $(ARGS)
 
 ## bench: the benchmarks under experiments/ (each prints a table)
 bench: $(STAMP)

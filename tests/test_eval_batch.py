@@ -202,12 +202,12 @@ def test_one_batch_equals_per_item_mjx(tiny_policy):
 
 @pytest.mark.slow  # `make test-slow`: kept out of `make test`'s 15-minute budget
 def test_cli_one_batch_rows_equal_the_per_item_rows(tmp_path):
-  """``python -m ucag_jax.eval --one-batch``: the per-item run's rows (oracle, two suites of panda)."""
+  """``python -m ucag_jax.eval`` (one batch, the default): the ``--per-item`` run's rows (oracle, two suites of panda)."""
   from ucag_jax.eval import __main__ as cli
   from ucag_jax.eval import report
   common = ["--mode", "oracle", "--suite", "single_arm,human_only", "--tasks", "pick_cube,pick_bread",
             "--episodes", "2", "--max-steps", "3", "--videos", "1", "--image-size", str(SIZE), "--backend", "c"]
-  assert cli.main(common + ["--out", str(tmp_path / "items")]) == 0
+  assert cli.main(common + ["--per-item", "--out", str(tmp_path / "items")]) == 0
   assert cli.main(common + ["--one-batch", "--chunk", "3", "--out", str(tmp_path / "one")]) == 0
   a, _ = report.read_rows(str(tmp_path / "items"))
   b, meta = report.read_rows(str(tmp_path / "one"))
@@ -217,3 +217,7 @@ def test_cli_one_batch_rows_equal_the_per_item_rows(tmp_path):
   assert videos["one"] == videos["items"] and videos["one"]
   with pytest.raises(SystemExit, match="--claims"):
     cli.main(common + ["--one-batch", "--part", "0/2", "--claims", str(tmp_path / "c")])
+  with pytest.raises(SystemExit, match="exclude each other"):
+    cli.main(common + ["--one-batch", "--per-item"])
+  with pytest.raises(SystemExit, match="--chunk"):
+    cli.main(common + ["--per-item", "--chunk", "4"])

@@ -4,14 +4,16 @@
 
   python -m ucag_jax.eval [--ckpt PATH] [--suite all|NAME[,NAME]] [--backend c|mjx] [--full]
       [--episodes N] [--mode learned|analytic|oracle] [--k 5] [--max-steps N] [--videos 1] [--out DIR]
-      [--part I/N [--claims DIR]] [--one-batch [--chunk N]]
+      [--part I/N [--claims DIR]] [--chunk N | --per-item]
   python -m ucag_jax.eval --merge DIR [DIR ...] [--out DIR]
 
-``--one-batch`` runs all chosen items of one embodiment (every suite of that robot) as one batch
-(:func:`ucag_jax.eval.batch.evaluate_suite`): the task, the perturbation and the step limit are
-per-episode data, so the reset, the observation and (MJX) the episode compile once per embodiment,
-in chunks of ``--chunk`` episodes; the success counts are the per-item path's for the same seeds.
-A row's ``seconds`` is then its share (by episodes) of its embodiment's wall time. With
+By default all chosen items of one embodiment (every suite of that robot) run as one batch
+(:func:`ucag_jax.eval.batch.evaluate_suite`; ``--one-batch`` says so explicitly): the task, the
+perturbation and the step limit are per-episode data, so the reset, the observation and (MJX) the
+episode compile once per embodiment, in chunks of ``--chunk`` episodes; the success counts are the
+per-item path's for the same seeds (tested on both backends). A row's ``seconds`` is then its share
+(by episodes) of its embodiment's wall time. ``--per-item`` runs the items one at a time instead
+(one compile per item and step limit), as ``--claims`` does. With
 ``JAX_COMPILATION_CACHE_DIR`` set (``make eval-mjx`` sets it) a repeat run loads the compiled
 programs instead of compiling them.
 
@@ -82,8 +84,10 @@ def main(argv=None) -> int:
                   help="with --part: a directory shared by the N processes; each takes over unstarted items of "
                        "the others once its block is done")
   ap.add_argument("--one-batch", action="store_true",
-                  help="every item of one embodiment as one batch (one compile per embodiment; see above)")
-  ap.add_argument("--chunk", type=int, default=None, help="--one-batch: episodes per compiled call "
+                  help="every item of one embodiment as one batch (one compile per embodiment; the default)")
+  ap.add_argument("--per-item", action="store_true",
+                  help="one item at a time (one compile per item; what --claims uses)")
+  ap.add_argument("--chunk", type=int, default=None, help="one batch: episodes per compiled call "
                   "(default batch.DEFAULT_CHUNK)")
   ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                   help="join finished runs' rows.json into one report (no evaluation)")
@@ -98,8 +102,11 @@ def main(argv=None) -> int:
   if a.one_batch and a.claims:
     raise SystemExit("--one-batch runs each embodiment's items as one batch; --claims hands out single items: "
                      "use --part I/N alone")
+  if a.one_batch and a.per_item:
+    raise SystemExit("--one-batch and --per-item exclude each other")
+  a.one_batch = not (a.per_item or a.claims)
   if a.chunk is not None and (not a.one_batch or a.chunk < 1):
-    raise SystemExit("--chunk N (N >= 1) goes with --one-batch")
+    raise SystemExit("--chunk N (N >= 1) goes with one batch per embodiment (not --per-item / --claims)")
 
   from tqdm import tqdm  # noqa: PLC0415
   from ucag_jax.eval import policies, report, suites  # noqa: PLC0415
