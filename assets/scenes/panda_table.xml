@@ -11,6 +11,7 @@
   friction 1.5, objects condim 3 friction 1.0: grasps are friction contacts only.
   Collision classes: pads (2, 1), table (1, 0), floor (8, 0), object solid (5, 13), object
   upper walls (5, 4), visual (0, 0); container objects exclude each other.
+  MJX caps: max_contact_points 64 per condim group, max_geom_pairs 24 per collision function.
 -->
 <mujoco model="panda_table">
   <compiler angle="radian"/>

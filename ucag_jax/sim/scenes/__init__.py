@@ -74,10 +74,12 @@ wrists 58 deg). The egocentric camera's frame IS its mocap body's frame
 """
 
 from ucag_jax.sim.scenes.compose import (
+    CONTACTS,
     CONTROL_DT,
     CONTROL_HZ,
     EGO_FOVY_DEG,
     FRONT_FOVY_DEG,
+    LEGACY_CONTACTS,
     MAX_CONTACT_POINTS,
     MAX_GEOM_PAIRS,
     N_SUBSTEPS,
@@ -85,7 +87,9 @@ from ucag_jax.sim.scenes.compose import (
     SCENE_EMBODIMENTS,
     SCENES_DIR,
     TIMESTEP,
+    ContactSettings,
     build_xml,
+    compile_model,
     look_at_quat,
     names,
     yaw_quat,
@@ -95,7 +99,8 @@ from ucag_jax.sim.scenes.objects import ObjectInfo
 from ucag_jax.sim.scenes.scene import Scene, SceneStatic, build_all, get_scene
 
 __all__ = [
-    "CONTROL_DT", "CONTROL_HZ", "EGO_FOVY_DEG", "FRONT_FOVY_DEG", "MAX_CONTACT_POINTS", "MAX_GEOM_PAIRS",
-    "N_SUBSTEPS", "ObjectInfo", "ROBOT_PREFIX", "SCENE_EMBODIMENTS", "SCENES_DIR", "Scene", "SceneStatic",
-    "TABLE_TOP_Z", "TIMESTEP", "build_all", "build_xml", "get_scene", "look_at_quat", "names", "yaw_quat",
+    "CONTACTS", "CONTROL_DT", "CONTROL_HZ", "ContactSettings", "EGO_FOVY_DEG", "FRONT_FOVY_DEG", "LEGACY_CONTACTS",
+    "MAX_CONTACT_POINTS", "MAX_GEOM_PAIRS", "N_SUBSTEPS", "ObjectInfo", "ROBOT_PREFIX", "SCENE_EMBODIMENTS",
+    "SCENES_DIR", "Scene", "SceneStatic", "TABLE_TOP_Z", "TIMESTEP", "build_all", "build_xml", "compile_model",
+    "get_scene", "look_at_quat", "names", "yaw_quat",
 ]

@@ -9,6 +9,7 @@ writes it as MJCF (what ``assets/scenes/`` holds for the built-ins) and
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 from typing import Sequence
 
@@ -28,14 +29,55 @@ CONTROL_HZ = 20.0
 CONTROL_DT = TIMESTEP * N_SUBSTEPS  # 0.05 s
 FRONT_FOVY_DEG = 45.0
 EGO_FOVY_DEG = 70.0
-MAX_GEOM_PAIRS = 24  # MJX: pairs kept per collision function (nearest first)
-MAX_CONTACT_POINTS = 64  # MJX: contacts kept per condim group (deepest first)
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactSettings:
+  """Solver iterations and the contacts a scene computes (C MuJoCo and MJX read the same model).
+
+  Attributes:
+    iterations: Newton iterations per physics step (MJX runs up to this many
+      under ``vmap`` until every environment has converged).
+    ls_iterations: line-search iterations per Newton iteration (under ``vmap``
+      the line search's ``cond`` becomes a select: MJX always runs all of them).
+    pad_condim: contact dimension of the robots' pad geoms (collision class
+      (2, 1)); 3 = sliding friction, 4 adds torsional friction.
+    floor_collides: whether objects collide with the floor plane.
+    max_contact_points: MJX: contacts kept per condim group (deepest first);
+      C MuJoCo ignores it.
+    max_geom_pairs: MJX: geom pairs kept per collision function (nearest
+      first, a broad phase); C MuJoCo ignores it.
+  """
+
+  iterations: int
+  ls_iterations: int
+  pad_condim: int
+  floor_collides: bool
+  max_contact_points: int
+  max_geom_pairs: int
+
+
+#: The scenes' settings (issue 19, item 3; numbers in experiments/results/bench_contacts_cpu.md).
+CONTACTS = ContactSettings(
+    iterations=10,
+    ls_iterations=8,
+    pad_condim=4,
+    floor_collides=True,
+    max_contact_points=64,
+    max_geom_pairs=24,
+)
+#: The settings before issue 19 (kept to compare against: ``experiments/bench_sim.py --compare-contacts``).
+LEGACY_CONTACTS = ContactSettings(iterations=10, ls_iterations=8, pad_condim=4, floor_collides=True,
+                                  max_contact_points=64, max_geom_pairs=24)
+MAX_GEOM_PAIRS = CONTACTS.max_geom_pairs
+MAX_CONTACT_POINTS = CONTACTS.max_contact_points
 #: The mocap body carrying the human hand's egocentric camera "ego".
 EGO_MOUNT = "ego_mount"
 
 # Collision classes (see the ``ucag_jax.sim.scenes`` docstring).
 _TABLE = (1, 0)
-_FLOOR = (8, 0)
+_FLOOR = (8, 0)  # with ContactSettings.floor_collides; else (0, 0)
+_PAD = (2, 1)  # the robot MJCFs' pad class
 _SOLID = (5, 13)
 _UPPER = (5, 4)
 _VISUAL = (0, 0)
@@ -108,10 +150,11 @@ def _add_object(spec: mujoco.MjSpec, obj: objects.ObjectSpec, xy_yaw: tuple[floa
       k += 1
 
 
-def _add_table(spec: mujoco.MjSpec, lay: layouts.TableLayout) -> None:
+def _add_table(spec: mujoco.MjSpec, lay: layouts.TableLayout, contacts: ContactSettings) -> None:
   (cx, cy), (hx, hy) = lay.table_center, lay.table_half
   wb = spec.worldbody
-  wb.add_geom(name="floor", type=objects.PLANE, size=[3.0, 3.0, 0.05], contype=_FLOOR[0], conaffinity=_FLOOR[1],
+  floor = _FLOOR if contacts.floor_collides else _VISUAL
+  wb.add_geom(name="floor", type=objects.PLANE, size=[3.0, 3.0, 0.05], contype=floor[0], conaffinity=floor[1],
               condim=3, material="floor")
   wb.add_geom(name="table_top", type=objects.BOX, size=[hx, hy, 0.02], pos=[cx, cy, layouts.TABLE_TOP_Z - 0.02],
               contype=_TABLE[0], conaffinity=_TABLE[1], condim=3, friction=[1.0, 0.005, 0.0001], material="table")
@@ -152,7 +195,14 @@ def table_layout(emb: embodiments.Embodiment) -> layouts.TableLayout:
   return layouts.LAYOUTS[emb.family_record.task_family]
 
 
-def compose(emb: embodiments.Embodiment) -> tuple[mujoco.MjSpec, dict]:
+def _set_pad_condim(spec: mujoco.MjSpec, condim: int) -> None:
+  """Every geom of the pad collision class gets ``condim`` (whatever the robot MJCF says)."""
+  for g in spec.geoms:
+    if (g.contype, g.conaffinity) == _PAD:
+      g.condim = condim
+
+
+def compose(emb: embodiments.Embodiment, contacts: ContactSettings = CONTACTS) -> tuple[mujoco.MjSpec, dict]:
   """The scene's ``MjSpec`` (no keyframe yet) and ``meta`` (``layout``, ``cameras``, ``moving``)."""
   embodiment = emb.name
   sc = scene_spec(emb)
@@ -165,29 +215,30 @@ def compose(emb: embodiments.Embodiment) -> tuple[mujoco.MjSpec, dict]:
   opt.timestep = TIMESTEP
   opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
   opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-  opt.iterations = 10
-  opt.ls_iterations = 8
+  opt.iterations = contacts.iterations
+  opt.ls_iterations = contacts.ls_iterations
   opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
   opt.impratio = 5.0
   spec.stat.center = [lay.table_center[0], lay.table_center[1], layouts.TABLE_TOP_Z]
   spec.stat.extent = 1.5
   spec.visual.global_.offwidth = 640
   spec.visual.global_.offheight = 480
-  spec.add_numeric(name="max_geom_pairs", data=[float(MAX_GEOM_PAIRS)])
-  spec.add_numeric(name="max_contact_points", data=[float(MAX_CONTACT_POINTS)])
+  spec.add_numeric(name="max_geom_pairs", data=[float(contacts.max_geom_pairs)])
+  spec.add_numeric(name="max_contact_points", data=[float(contacts.max_contact_points)])
   _add_materials(spec)
 
   spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=[0.3, 0.2, -1.0],
                            pos=[0, 0, 3], diffuse=[0.7, 0.7, 0.7], specular=[0.2, 0.2, 0.2], castshadow=True)
   spec.worldbody.add_light(name="fill", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=[-0.4, -0.3, -0.6],
                            pos=[0, 0, 3], diffuse=[0.3, 0.3, 0.3], specular=[0, 0, 0], castshadow=False)
-  _add_table(spec, lay)
+  _add_table(spec, lay, contacts)
 
   # The robot: its base site lands on the attachment frame.
   robot = mujoco.MjSpec.from_file(str(emb.mjcf_path))
   px, py, dz = sc.base_xyz_m
   frame = spec.worldbody.add_frame(pos=[px, py, layouts.TABLE_TOP_Z + dz], quat=list(yaw_quat(sc.base_yaw_rad)))
   spec.attach(robot, prefix=ROBOT_PREFIX, frame=frame)
+  _set_pad_condim(spec, contacts.pad_condim)
 
   for obj, xy_yaw in zip(lay.objects, lay.default_xy_yaw):
     _add_object(spec, obj, xy_yaw)
@@ -235,11 +286,12 @@ _HEADER = """<!--
   prefix "{prefix}". Free objects: {objects}.
   Cameras (views in order): {cameras}; fixed "front" camera fovy {fovy:g} deg
   (K = [[f, 0, S/2], [0, f, S/2], [0, 0, 1]], f = 0.5 S / tan(fovy/2) for S x S images).
-  Physics: timestep {dt:g} s, implicitfast, Newton 10 iterations / 8 line-search iterations,
-  pyramidal cones, impratio 5; control at {hz:g} Hz = {n} substeps. Finger pads condim 4
+  Physics: timestep {dt:g} s, implicitfast, Newton {it} iterations / {ls} line-search iterations,
+  pyramidal cones, impratio 5; control at {hz:g} Hz = {n} substeps. Finger pads condim {pad}
   friction 1.5, objects condim 3 friction 1.0: grasps are friction contacts only.
-  Collision classes: pads (2, 1), table (1, 0), floor (8, 0), object solid (5, 13), object
+  Collision classes: pads (2, 1), table (1, 0), floor {floor}, object solid (5, 13), object
   upper walls (5, 4), visual (0, 0); container objects exclude each other.
+  MJX caps: max_contact_points {mcp} per condim group, max_geom_pairs {mgp} per collision function.
 -->
 """
 
@@ -248,10 +300,10 @@ def scene_path(embodiment: str, out_dir: pathlib.Path) -> pathlib.Path:
   return pathlib.Path(out_dir) / f"{embodiment}_table.xml"
 
 
-def _with_home(embodiment: str) -> tuple[mujoco.MjSpec, dict]:
+def _with_home(embodiment: str, contacts: ContactSettings = CONTACTS) -> tuple[mujoco.MjSpec, dict]:
   """The composed spec with its "home" keyframe, compiled once (checks it)."""
   emb = embodiments.get(embodiment)
-  spec, meta = compose(emb)
+  spec, meta = compose(emb, contacts)
   qpos, ctrl = _home(spec, emb)
   key = spec.add_key(name="home", qpos=list(qpos), ctrl=list(ctrl))
   if meta["moving"] is not None:
@@ -260,9 +312,12 @@ def _with_home(embodiment: str) -> tuple[mujoco.MjSpec, dict]:
   return spec, meta
 
 
-def compile_model(embodiment: str) -> mujoco.MjModel:
-  """The scene model of a registered embodiment, composed and compiled in memory (no file)."""
-  spec, _ = _with_home(embodiment)
+def compile_model(embodiment: str, contacts: ContactSettings = CONTACTS) -> mujoco.MjModel:
+  """The scene model of a registered embodiment, composed and compiled in memory (no file).
+
+  ``contacts``: other solver / contact settings (e.g. :data:`LEGACY_CONTACTS`, to compare).
+  """
+  spec, _ = _with_home(embodiment, contacts)
   return spec.compile()
 
 
@@ -273,5 +328,7 @@ def build_xml(embodiment: str) -> str:
   header = _HEADER.format(name=f"{embodiment}_table", robot=embodiment, table=layouts.TABLE_TOP_Z, prefix=ROBOT_PREFIX,
                           objects=", ".join(o.info.name for o in meta["layout"].objects),
                           cameras=", ".join(meta["cameras"]), fovy=FRONT_FOVY_DEG, dt=TIMESTEP, hz=CONTROL_HZ,
-                          n=N_SUBSTEPS)
+                          n=N_SUBSTEPS, it=CONTACTS.iterations, ls=CONTACTS.ls_iterations, pad=CONTACTS.pad_condim,
+                          floor=str(_FLOOR if CONTACTS.floor_collides else _VISUAL),
+                          mcp=CONTACTS.max_contact_points, mgp=CONTACTS.max_geom_pairs)
   return header + spec.to_xml()
