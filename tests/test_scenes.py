@@ -97,6 +97,33 @@ def test_collisions_are_mjx_primitives_and_robot_links_are_inert(name):
         assert (m.geom_contype[g], m.geom_conaffinity[g]) == (2, 1)
 
 
+def _contact_rows(dims: np.ndarray) -> int:
+  """Constraint rows of MJX contacts of these condims (pyramidal cones: 2 (condim - 1) each)."""
+  return int(np.sum(np.where(dims > 1, 2 * (dims - 1), 1)))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_contacts_are_the_ones_tasks_need(name):
+  """The scene carries ``scenes.CONTACTS``: its solver iterations, no floor pairs (objects only fail
+  off the table), pads of one condim (their robot MJCF's), and MJX contacts within the cap: fewer
+  constraint rows than with the settings before issue 19 (``LEGACY_CONTACTS``)."""
+  from mujoco.mjx._src import collision_driver  # the pair list and contact sizes MJX compiles
+  m = scenes.get_scene(name).model
+  c = scenes.CONTACTS
+  assert (m.opt.iterations, m.opt.ls_iterations) == (c.iterations, c.ls_iterations)
+  floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+  touched = {g for g1, g2, _ in collision_driver.geom_pairs(m) for g in (g1, g2)}
+  assert (floor in touched) == c.floor_collides
+  pads = [g for g in range(m.ngeom) if (m.geom_contype[g], m.geom_conaffinity[g]) == (2, 1)]
+  pad_condims = {int(m.geom_condim[g]) for g in pads}
+  assert pads and len(pad_condims) == 1 and (c.pad_condim is None or pad_condims == {c.pad_condim})
+  assert pad_condims == ({4} if name == "gr1" else {3})  # gr1's hands need torsional friction (its MJCF)
+  dims = collision_driver.make_condim(m)
+  assert len(dims) <= c.max_contact_points * len(set(dims.tolist()))
+  legacy = collision_driver.make_condim(scenes.compile_model(name, scenes.LEGACY_CONTACTS))
+  assert _contact_rows(dims) < _contact_rows(legacy)
+
+
 def test_static_fk_matches_mujoco():
   """SceneStatic.grasp_points / object_poses (JAX, float32) agree with C MuJoCo at random poses (1e-5 m)."""
   from _util import random_qpos

@@ -48,8 +48,9 @@
       <default class="vx_finger">
         <joint type="slide" range="0 0.041" armature="0.243" damping="40"/>
       </default>
+      <!-- pads: condim 3 (sliding friction; torsional friction not needed: issue 19) -->
       <default class="vx_pad">
-        <geom type="box" contype="2" conaffinity="1" condim="4" friction="1.5 0.01 0.001"
+        <geom type="box" contype="2" conaffinity="1" condim="3" friction="1.5 0.01 0.001"
               solref="0.01 1" solimp="0.95 0.99 0.001" material="vx_pad" rgba="0.85 0.85 0.8 1"/>
       </default>
     </default>

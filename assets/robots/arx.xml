@@ -42,8 +42,9 @@
       <default class="arx_finger">
         <joint type="slide" range="0 0.044" armature="0.05" damping="10"/>
       </default>
+      <!-- pads: condim 3 (sliding friction; torsional friction not needed: issue 19) -->
       <default class="arx_pad">
-        <geom type="box" contype="2" conaffinity="1" condim="4" friction="1.5 0.01 0.001"
+        <geom type="box" contype="2" conaffinity="1" condim="3" friction="1.5 0.01 0.001"
               solref="0.01 1" solimp="0.95 0.99 0.001" material="arx_pad" rgba="0.8 0.2 0.15 1"/>
       </default>
     </default>

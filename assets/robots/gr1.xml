@@ -66,6 +66,7 @@
         <joint armature="0.002" damping="0.15"/>
         <geom material="gr1_hand" rgba="0.12 0.12 0.12 1"/>
       </default>
+      <!-- pads: condim 4 (torsional friction): with 3, tray_to_plate 179/200 against 192 (issue 19) -->
       <default class="gr1_pad">
         <geom contype="2" conaffinity="1" condim="4" friction="1.5 0.01 0.001"
               solref="0.01 1" solimp="0.95 0.99 0.001" material="gr1_hand" rgba="0.12 0.12 0.12 1"/>

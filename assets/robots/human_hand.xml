@@ -43,8 +43,9 @@
       <default class="wrist_hinge">
         <joint armature="0.01" damping="1.5"/>
       </default>
+      <!-- pads: condim 3 (sliding friction; torsional friction not needed: issue 19) -->
       <default class="skin_pad">
-        <geom contype="2" conaffinity="1" condim="4" friction="1.5 0.01 0.001"
+        <geom contype="2" conaffinity="1" condim="3" friction="1.5 0.01 0.001"
               solref="0.01 1" solimp="0.95 0.99 0.001" material="skin_dark" rgba="0.8 0.6 0.5 1"/>
       </default>
     </default>

@@ -43,8 +43,9 @@
       <default class="finger">
         <joint type="slide" axis="0 1 0" range="0 0.04" armature="0.05" damping="20"/>
       </default>
+      <!-- pads: condim 3 (sliding friction; torsional friction not needed: issue 19) -->
       <default class="pad">
-        <geom type="box" contype="2" conaffinity="1" condim="4" friction="1.5 0.01 0.001"
+        <geom type="box" contype="2" conaffinity="1" condim="3" friction="1.5 0.01 0.001"
               solref="0.01 1" solimp="0.95 0.99 0.001" material="panda_pad" rgba="0.25 0.25 0.28 1"/>
       </default>
     </default>

@@ -6,17 +6,17 @@
   prefix "robot/". Free objects: cube_red, cube_blue, plate_left, plate_right, tray, box.
   Cameras (views in order): front, robot/left_wrist_cam, robot/right_wrist_cam; fixed "front" camera fovy 45 deg
   (K = [[f, 0, S/2], [0, f, S/2], [0, 0, 1]], f = 0.5 S / tan(fovy/2) for S x S images).
-  Physics: timestep 0.005 s, implicitfast, Newton 10 iterations / 8 line-search iterations,
-  pyramidal cones, impratio 5; control at 20 Hz = 10 substeps. Finger pads condim 4
+  Physics: timestep 0.005 s, implicitfast, Newton 8 iterations / 4 line-search iterations,
+  pyramidal cones, impratio 5; control at 20 Hz = 10 substeps. Finger pads condim 3
   friction 1.5, objects condim 3 friction 1.0: grasps are friction contacts only.
-  Collision classes: pads (2, 1), table (1, 0), floor (8, 0), object solid (5, 13), object
+  Collision classes: pads (2, 1), table (1, 0), floor (0, 0), object solid (5, 13), object
   upper walls (5, 4), visual (0, 0); container objects exclude each other.
-  MJX caps: max_contact_points 64 per condim group, max_geom_pairs 24 per collision function.
+  MJX caps: max_contact_points 48 per condim group, max_geom_pairs 24 per collision function.
 -->
 <mujoco model="arx_table">
   <compiler angle="radian"/>
 
-  <option timestep="0.005" impratio="5" integrator="implicitfast" iterations="10" ls_iterations="8"/>
+  <option timestep="0.005" impratio="5" integrator="implicitfast" iterations="8" ls_iterations="4"/>
 
   <size nkey="1"/>
 
@@ -36,7 +36,7 @@
           <joint type="slide" range="0 0.044" armature="0.05" damping="10"/>
         </default>
         <default class="robot/arx_pad">
-          <geom type="box" contype="2" conaffinity="1" condim="4" friction="1.5 0.01 0.001" solref="0.01" solimp="0.95 0.99" rgba="0.8 0.2 0.15 1" material="arx_pad"/>
+          <geom type="box" contype="2" conaffinity="1" friction="1.5 0.01 0.001" solref="0.01" solimp="0.95 0.99" rgba="0.8 0.2 0.15 1" material="arx_pad"/>
         </default>
       </default>
     </default>
@@ -65,7 +65,7 @@
   </asset>
 
   <worldbody>
-    <geom name="floor" size="3 3 0.05" type="plane" contype="8" conaffinity="0" material="floor"/>
+    <geom name="floor" size="3 3 0.05" type="plane" contype="0" conaffinity="0" material="floor"/>
     <geom name="table_top" size="0.62 0.38 0.02" pos="0 0.05 0.73" type="box" conaffinity="0" material="table"/>
     <geom name="table_leg_pp" size="0.025 0.025 0.355" pos="0.57 0.38 0.355" type="box" contype="0" conaffinity="0" material="table_leg"/>
     <geom name="table_leg_pn" size="0.025 0.025 0.355" pos="0.57 -0.28 0.355" type="box" contype="0" conaffinity="0" material="table_leg"/>
@@ -236,7 +236,7 @@
 
   <custom>
     <numeric name="max_geom_pairs" size="1" data="24"/>
-    <numeric name="max_contact_points" size="1" data="64"/>
+    <numeric name="max_contact_points" size="1" data="48"/>
   </custom>
 
   <keyframe>

@@ -38,10 +38,10 @@ Collisions (only the pairs tasks need; robot links never collide):
 ======================  =======  ===========  ===============================
 geom                    contype  conaffinity  touches
 ======================  =======  ===========  ===============================
-robot pads (robot MJCF)   2        1          table, objects
+robot pads (robot MJCF)   2        1          table, objects (condim: the MJCF's)
 table top                 1        0          pads, objects' solid geoms
-floor                     8        0          objects' solid geoms
-object, solid             5        13         pads, table, floor, objects
+floor                     0        0          nothing (8 / 0 with floor contacts)
+object, solid             5        13         pads, table, objects
 object, upper (walls)     5        4          pads, objects
 visual (rims, regions)    0        0          nothing
 ======================  =======  ===========  ===============================
@@ -51,18 +51,47 @@ Pairs of "container" objects (plates, tray, box) are excluded from each other
 
 Physics (chosen for stable friction grasps; C MuJoCo and MJX read the same
 model). ``timestep`` 5 ms, ``implicitfast`` (joint damping implicit), Newton
-solver with ``iterations`` 10 / ``ls_iterations`` 8 (MuJoCo Playground's Panda
-uses 5/8, its ALOHA 8-10), pyramidal friction cones with ``impratio`` 5 (stiffer
-tangential than normal contact: a pinch grasp does not creep), condim 4 on
-finger pads (torsional friction) and 3 on objects, friction 1.5 on pads and 1.0
-on objects. Measured on the panda pinch-and-lift (``tests/test_scenes.py``):
-pyramidal cones hold the cube for impratio 1-10 and 5 or 10 iterations (slip
-< 2 mm over a 15 cm lift); elliptic cones with impratio >= 5 ejected it.
-Grasps are pure friction contacts: there are no welds and nothing is teleported.
-Control runs at ``CONTROL_HZ`` = 20 Hz: ``N_SUBSTEPS`` = 10 physics steps per
-control step. MJX reads the custom numerics ``max_geom_pairs`` and
-``max_contact_points`` (per collision function / per condim group), which
-bound its contact count; C MuJoCo ignores them.
+solver, pyramidal friction cones with ``impratio`` 5 (stiffer tangential than
+normal contact: a pinch grasp does not creep), condim 3 on objects and on the
+pads of every robot but gr1 (4, torsional friction), friction 1.5 on pads and
+1.0 on objects. Measured on the panda pinch-and-lift
+(``tests/test_scenes.py``): pyramidal cones hold the cube for impratio 1-10 and
+5 or 10 iterations (slip < 2 mm over a 15 cm lift); elliptic cones with
+impratio >= 5 ejected it. Grasps are pure friction contacts: there are no welds
+and nothing is teleported. Control runs at ``CONTROL_HZ`` = 20 Hz:
+``N_SUBSTEPS`` = 10 physics steps per control step.
+
+What each physics step costs is :data:`CONTACTS` (a :class:`ContactSettings`;
+issue 19 made them cheaper, :data:`LEGACY_CONTACTS` keeps the settings before
+it to compare against; ``experiments/results/bench_contacts_cpu.md``):
+
+==================  ======  ===  ==================================================
+setting             before  now  why
+==================  ======  ===  ==================================================
+iterations          10      8    MJX runs the Newton loop until every environment
+                                 of the batch converges or hits this; at 4-6 the C
+                                 panda push fails (5: 84 %, 6: 95 %, 8: 98 % of
+                                 seeds 0-99, 98 % at 10)
+ls_iterations       8       4    under ``vmap`` MJX runs every line-search
+                                 iteration; 4 pushes as well as 8 (98 %)
+pad condim          4       3    the robot MJCF's pad class (``None`` here): 3 for
+                                 panda, aloha, arx, human_hand (pinch holds drift
+                                 1-4 mm over 5 s either way; one condim group, so
+                                 one MJX contact cap); gr1 keeps 4 (with 3 its
+                                 tray_to_plate fell from 192 to 179 of 200)
+floor contacts      on      off  tasks fail an object that leaves the table
+                                 anyway; it falls through the floor
+max_contact_points  64      48   MJX: contacts kept per condim group (deepest
+                                 first); C MuJoCo ignores it
+max_geom_pairs      24      24   MJX: pairs kept per collision function (nearest
+                                 first); C MuJoCo ignores it
+==================  ======  ===  ==================================================
+
+MJX reads the last two as the custom numerics ``max_contact_points`` and
+``max_geom_pairs``. The settings are kept only if the grasp tests pass, every
+expert's success over seeds 0-199 stays within 2 points (C backend) and the
+MJX/C parity test (``tests/test_envs.py``) holds. Under ``vmap`` 1 iteration
+gave NaN in an earlier probe.
 
 Cameras: intrinsics follow :func:`ucag_jax.geometry.intrinsics_from_fovy`
 (``f = 0.5 S / tan(fovy / 2)`` for an S x S image, principal point at the

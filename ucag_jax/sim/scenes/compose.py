@@ -41,7 +41,8 @@ class ContactSettings:
     ls_iterations: line-search iterations per Newton iteration (under ``vmap``
       the line search's ``cond`` becomes a select: MJX always runs all of them).
     pad_condim: contact dimension of the robots' pad geoms (collision class
-      (2, 1)); 3 = sliding friction, 4 adds torsional friction.
+      (2, 1)); 3 = sliding friction, 4 adds torsional friction; None: what
+      the robot MJCF says (its pad class).
     floor_collides: whether objects collide with the floor plane.
     max_contact_points: MJX: contacts kept per condim group (deepest first);
       C MuJoCo ignores it.
@@ -51,20 +52,20 @@ class ContactSettings:
 
   iterations: int
   ls_iterations: int
-  pad_condim: int
+  pad_condim: int | None
   floor_collides: bool
   max_contact_points: int
   max_geom_pairs: int
 
 
-#: The scenes' settings (issue 19, item 3; numbers in experiments/results/bench_contacts_cpu.md).
+#: The scenes' settings (issue 19, item 3: experiments/results/bench_contacts_cpu.md has the numbers).
 CONTACTS = ContactSettings(
-    iterations=10,
-    ls_iterations=8,
-    pad_condim=4,
-    floor_collides=True,
-    max_contact_points=64,
-    max_geom_pairs=24,
+    iterations=8,  # 4-6 broke the C panda push (5: 84 %, 6: 95 %, 8 and 10: 98 % of seeds 0-99)
+    ls_iterations=4,  # MJX under vmap runs all of them; 4 pushes as well as 8 (98 %)
+    pad_condim=None,  # the robot MJCF's: 3 (panda, aloha, arx, human_hand: one condim group), gr1 4
+    floor_collides=False,  # an object off the table has failed its task already; it falls through
+    max_contact_points=48,  # MJX, deepest first; placeholder until measured
+    max_geom_pairs=24,  # MJX, nearest first
 )
 #: The settings before issue 19 (kept to compare against: ``experiments/bench_sim.py --compare-contacts``).
 LEGACY_CONTACTS = ContactSettings(iterations=10, ls_iterations=8, pad_condim=4, floor_collides=True,
@@ -238,7 +239,8 @@ def compose(emb: embodiments.Embodiment, contacts: ContactSettings = CONTACTS) -
   px, py, dz = sc.base_xyz_m
   frame = spec.worldbody.add_frame(pos=[px, py, layouts.TABLE_TOP_Z + dz], quat=list(yaw_quat(sc.base_yaw_rad)))
   spec.attach(robot, prefix=ROBOT_PREFIX, frame=frame)
-  _set_pad_condim(spec, contacts.pad_condim)
+  if contacts.pad_condim is not None:
+    _set_pad_condim(spec, contacts.pad_condim)
 
   for obj, xy_yaw in zip(lay.objects, lay.default_xy_yaw):
     _add_object(spec, obj, xy_yaw)
@@ -321,14 +323,16 @@ def compile_model(embodiment: str, contacts: ContactSettings = CONTACTS) -> mujo
   return spec.compile()
 
 
-def build_xml(embodiment: str) -> str:
-  """The scene MJCF text of one embodiment (what :func:`build_all` writes)."""
-  spec, meta = _with_home(embodiment)
-  spec.compile()
+def build_xml(embodiment: str, contacts: ContactSettings = CONTACTS) -> str:
+  """The scene MJCF text of one embodiment (what :func:`build_all` writes; ``contacts``: other settings)."""
+  spec, meta = _with_home(embodiment, contacts)
+  m = spec.compile()
+  pad = "/".join(sorted({str(m.geom_condim[g]) for g in range(m.ngeom)
+                         if (m.geom_contype[g], m.geom_conaffinity[g]) == _PAD}))
   header = _HEADER.format(name=f"{embodiment}_table", robot=embodiment, table=layouts.TABLE_TOP_Z, prefix=ROBOT_PREFIX,
                           objects=", ".join(o.info.name for o in meta["layout"].objects),
                           cameras=", ".join(meta["cameras"]), fovy=FRONT_FOVY_DEG, dt=TIMESTEP, hz=CONTROL_HZ,
-                          n=N_SUBSTEPS, it=CONTACTS.iterations, ls=CONTACTS.ls_iterations, pad=CONTACTS.pad_condim,
-                          floor=str(_FLOOR if CONTACTS.floor_collides else _VISUAL),
-                          mcp=CONTACTS.max_contact_points, mgp=CONTACTS.max_geom_pairs)
+                          n=N_SUBSTEPS, it=contacts.iterations, ls=contacts.ls_iterations, pad=pad,
+                          floor=str(_FLOOR if contacts.floor_collides else _VISUAL),
+                          mcp=contacts.max_contact_points, mgp=contacts.max_geom_pairs)
   return header + spec.to_xml()
