@@ -11,7 +11,7 @@
   friction 1.5, objects condim 3 friction 1.0: grasps are friction contacts only.
   Collision classes: pads (2, 1), table (1, 0), floor (0, 0), object solid (5, 13), object
   upper walls (5, 4), visual (0, 0); container objects exclude each other.
-  MJX caps: max_contact_points 48 per condim group, max_geom_pairs 24 per collision function.
+  MJX caps: max_contact_points 48 per condim group, max_geom_pairs 48 per collision function.
 -->
 <mujoco model="aloha_table">
   <compiler angle="radian"/>
@@ -241,7 +241,7 @@
   </actuator>
 
   <custom>
-    <numeric name="max_geom_pairs" size="1" data="24"/>
+    <numeric name="max_geom_pairs" size="1" data="48"/>
     <numeric name="max_contact_points" size="1" data="48"/>
   </custom>
 

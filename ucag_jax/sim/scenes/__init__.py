@@ -82,9 +82,11 @@ pad condim          4       3    the robot MJCF's pad class (``None`` here): 3 f
 floor contacts      on      off  tasks fail an object that leaves the table
                                  anyway; it falls through the floor
 max_contact_points  64      48   MJX: contacts kept per condim group (deepest
-                                 first); C MuJoCo ignores it
-max_geom_pairs      24      24   MJX: pairs kept per collision function (nearest
-                                 first); C MuJoCo ignores it
+                                 first; C MuJoCo ignores it): expert episodes of
+                                 panda, aloha, gr1 touch at most 40 at once
+max_geom_pairs      24      48   MJX: pairs kept per collision function (nearest
+                                 first; C ignores it): with one condim group 24
+                                 lost up to 16 touching contacts (aloha box)
 ==================  ======  ===  ==================================================
 
 MJX reads the last two as the custom numerics ``max_contact_points`` and

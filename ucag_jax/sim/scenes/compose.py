@@ -64,8 +64,8 @@ CONTACTS = ContactSettings(
     ls_iterations=4,  # MJX under vmap runs all of them; 4 pushes as well as 8 (98 %)
     pad_condim=None,  # the robot MJCF's: 3 (panda, aloha, arx, human_hand: one condim group), gr1 4
     floor_collides=False,  # an object off the table has failed its task already; it falls through
-    max_contact_points=48,  # MJX, deepest first; placeholder until measured
-    max_geom_pairs=24,  # MJX, nearest first
+    max_contact_points=48,  # MJX, deepest first: expert episodes touch at most 40 at once (none dropped)
+    max_geom_pairs=48,  # MJX, nearest first: 24 dropped up to 16 active contacts in aloha cubes_in_box
 )
 #: The settings before issue 19 (kept to compare against: ``experiments/bench_sim.py --compare-contacts``).
 LEGACY_CONTACTS = ContactSettings(iterations=10, ls_iterations=8, pad_condim=4, floor_collides=True,
