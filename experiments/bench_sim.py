@@ -172,7 +172,8 @@ def compare_contacts(name: str, mjx_batches, c_batches, steps: int, reps: int) -
 
 
 def _settings_line(c: compose.ContactSettings) -> str:
-  return (f"iterations {c.iterations}, ls_iterations {c.ls_iterations}, pad condim {c.pad_condim}, floor contacts "
+  pad = "the robot MJCF's" if c.pad_condim is None else c.pad_condim
+  return (f"iterations {c.iterations}, ls_iterations {c.ls_iterations}, pad condim {pad}, floor contacts "
           f"{'on' if c.floor_collides else 'off'}, max_contact_points {c.max_contact_points}, max_geom_pairs "
           f"{c.max_geom_pairs}")
 
