@@ -83,7 +83,7 @@ floor contacts      on      off  tasks fail an object that leaves the table
                                  anyway; it falls through the floor
 max_contact_points  64      48   MJX: contacts kept per condim group (deepest
                                  first; C MuJoCo ignores it): expert episodes of
-                                 panda, aloha, gr1 touch at most 40 at once
+                                 every scene touch at most 40 at once
 max_geom_pairs      24      48   MJX: pairs kept per collision function (nearest
                                  first; C ignores it): with one condim group 24
                                  lost up to 16 touching contacts (aloha box)
