@@ -98,7 +98,8 @@ def test_no_proprio_reaches_the_motion_head_by_default(backbone):
   assert grad_norm(U.tiny_cfg(backbone=backbone, use_proprio=True)) > 0.0
 
 
-@pytest.mark.parametrize("backbone", ["conv", "vit"])
+# the ViT variant runs in `make test-slow` (the gate sits before the motion head, the same code for both)
+@pytest.mark.parametrize("backbone", ["conv", pytest.param("vit", marks=pytest.mark.slow)])
 def test_proprio_blocks_let_only_those_slots_through(backbone):
   """With proprio_blocks=hands, d g_pred / d proprio is zero on every other slot, nonzero on a hand slot."""
   from ucag_jax import layout

@@ -21,8 +21,10 @@ def test_every_humanoid_task_has_a_plan():
     experts.get(name, "gr1")  # raises KeyError when missing
 
 
-# handover_object is also solved by the handover tests below; its fixed seed runs in `make test-slow`
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "handover_object" else n
+# handover_object is also solved by the handover tests below; it and two of the three one-plan tasks
+# (every gr1 plan is also in the 200-seed expert tables) run their fixed seed in `make test-slow`
+_FAST_PLAN = "object_in_box"
+@pytest.mark.parametrize("name", [n if n == _FAST_PLAN else pytest.param(n, marks=pytest.mark.slow)
                                   for n in sorted(_SEEDS)])
 def test_gr1_plan_solves_a_fixed_seed(name):
   env = envs.Env("gr1", tasks.get_task(name), backend="c", image_size=8)
@@ -71,6 +73,7 @@ def test_handover_receiver_is_replanned_on_where_the_object_lies():
   np.testing.assert_allclose(np.asarray(same.target_world)[0], t0, atol=1e-6)
 
 
+@pytest.mark.slow  # `make test-slow`; the re-plan on where the object lies is tested fast (test_handover_receiver_is_replanned_on_where_the_object_lies)
 def test_handover_receiver_takes_the_object_again_when_its_first_grasp_fails():
   """Seed 48: the receiver's first grasp of the loaf does not hold it; the episode does not end
   there but runs the second attempt (re-planned on where the loaf lies), which holds it. An
