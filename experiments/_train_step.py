@@ -9,6 +9,10 @@ the same program.
 
 from __future__ import annotations
 
+import time
+
+import jax
+
 from ucag_jax.train import loop, losses, optim
 
 #: The schedule both benchmarks compile (its constants are part of the program).
@@ -30,3 +34,17 @@ def stage_step(cfg, stage: int, params):
     return losses.stage_loss(p, batch, cfg, stage, key=key)
 
   return loop.make_train_step(loss_fn, tx, trainable=optim.trainable_mask(params, groups)), tx
+
+
+def seconds_per_step(step, state, batch, steps: int):
+  """``(state, metrics, s)``: ``steps`` warm calls of ``step`` timed to ``block_until_ready``, ``s`` per call.
+
+  The caller has already run ``step`` once (its compile); one more untimed call comes first.
+  """
+  state, m = step(state, batch)
+  jax.block_until_ready(m["loss"])
+  t0 = time.perf_counter()
+  for _ in range(steps):
+    state, m = step(state, batch)
+  jax.block_until_ready(m["loss"])
+  return state, m, (time.perf_counter() - t0) / steps

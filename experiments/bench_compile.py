@@ -69,13 +69,8 @@ def compile_row(config: str, stage: int, B: int, overrides: dict, compiler_optio
     st = loop.init_state(real, tx, jax.random.PRNGKey(1))
     b = jax.device_put(random_batch(B, cfg))
     st, m = compiled(st, b)
-    st, m = compiled(st, b)
-    jax.block_until_ready(m["loss"])
-    t3 = time.perf_counter()
-    for _ in range(steps):
-      st, m = compiled(st, b)
-    jax.block_until_ready(m["loss"])
-    step_ms = 1e3 * (time.perf_counter() - t3) / steps
+    st, m, s = _train_step.seconds_per_step(compiled, st, b, steps)
+    step_ms = 1e3 * s
   return dict(config=config, stage=stage, batch=B, overrides=overrides, compiler_options=compiler_options,
               lower_s=t1 - t0, compile_s=t2 - t1, hlo_ops=n_ops, step_ms=step_ms,
               device=jax.devices()[0].device_kind)

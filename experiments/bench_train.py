@@ -45,13 +45,7 @@ def bench(config: str, stage: int, B: int, steps: int, overrides: dict) -> dict:
   state, m = step(state, batch)
   jax.block_until_ready(m["loss"])
   compile_s = time.perf_counter() - t0
-  state, m = step(state, batch)
-  jax.block_until_ready(m["loss"])
-  t0 = time.perf_counter()
-  for _ in range(steps):
-    state, m = step(state, batch)
-  jax.block_until_ready(m["loss"])
-  dt = (time.perf_counter() - t0) / steps
+  state, m, dt = _train_step.seconds_per_step(step, state, batch, steps)
   flops = model_lib.flops_per_sample(cfg)[f"train_stage{stage}"]
   n_params = model_lib.count_params(params)["total"]
   return dict(config=config, stage=stage, batch=B, compile_s=compile_s, step_ms=1e3 * dt, samples_s=B / dt,
