@@ -239,13 +239,8 @@ class DeviceExpert:
     for ex in self.experts:
       s = ex.spec.plan(ex.scene, ex.task, inner, p1, obs.R_world, state.qpos, ex.tuning)
       scripts.append(s)
-      ends = s.phase_end
-      if ex.end_phase is None:
-        first_end = ends[-2] if ends.shape[-1] > 1 else jnp.zeros((), ends.dtype)
-      else:
-        k = s.phase_index(ex.end_phase)
-        first_end = ends[k - 1] if k > 0 else jnp.zeros((), ends.dtype)
-      end_start.append(first_end)
+      ends, k = s.phase_end, ex.end_phase_index(s)  # the host path's rule (Expert.end_start)
+      end_start.append(ends[k - 1] if k > 0 else jnp.zeros((), ends.dtype))
       n_end.append(ends[-1])
     tid = state.task.task_id
     pick = lambda xs: jnp.asarray(xs, jnp.int32)[tid]  # noqa: E731

@@ -177,13 +177,22 @@ class Expert:
       raise ValueError(f"replan phases {self.replan_phases} of {self.task.name!r} are not in the order they come")
     return tuple(out)
 
+  def end_phase_index(self, scripts: Script) -> int:
+    """The index of the phase from whose start a settled success ends an episode: ``end_phase``
+    (default the last phase). Works on one episode's scripts or a batch's (traced or not)."""
+    if self.end_phase is None:
+      return int(scripts.phase_end.shape[-1]) - 1
+    try:
+      return scripts.phase_index(self.end_phase)
+    except KeyError as e:
+      raise KeyError(f"end phase {self.end_phase!r} of {self.task.name!r} on {self.embodiment!r}: {e.args[0]}") from None
+
   def end_start(self, scripts: Script) -> np.ndarray:
     """``(B,)`` the control step from which a settled success ends each episode: the start of
-    phase ``end_phase`` (default the last phase)."""
-    if self.end_phase is None:
-      ends = np.asarray(scripts.phase_end)
-      return ends[..., -2].reshape(-1) if ends.shape[-1] > 1 else np.zeros(ends[..., 0].size, np.int64)
-    return self._phase_start(scripts, self.end_phase, "end phase")
+    phase :meth:`end_phase_index`."""
+    k = self.end_phase_index(scripts)
+    ends = np.asarray(scripts.phase_end)
+    return ends[..., k - 1].reshape(-1) if k > 0 else np.zeros(ends[..., 0].size, np.int64)
 
   def replan(self, scripts: Script, state, p1_start: jax.Array, R_start: jax.Array,
              phase: str | None = None) -> Script:
