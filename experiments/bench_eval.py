@@ -26,7 +26,8 @@ call), run twice in this process. The first run pays the compiles (counted, with
 second is the suite after compile. Per embodiment and in total: episodes, env steps (episodes x the
 family's full length), both walls, env steps/s after compile, successes of both runs (equal: the
 seeds fix every episode). ``--suite-per-item SUITES`` also runs those suites' items one at a time
-(``rollout.evaluate``) on the same seeds and says whether the success counts match.
+(``rollout.evaluate``) on the same seeds and says whether the success counts match. ``--report-dir
+DIR`` writes the warm run's per-item table there (``report.md``, ``rows.json``, the eval CLI's format).
 
   python experiments/bench_eval.py --breakdown [--backend mjx] [--batches 4096,16384] [--json out.json]
   python experiments/bench_eval.py --gpu-defaults [--json out.json]     # the GPU run, under ~8 min
@@ -64,6 +65,7 @@ import _timing
 import _eval_breakdown as breakdown_lib
 from ucag_jax.eval import batch as batch_lib
 from ucag_jax.eval import policies, rollout, suites
+from ucag_jax.eval import report as report_lib
 from ucag_jax.policy import config, model
 from ucag_jax.sim import envs, tasks
 from ucag_jax.train import checkpoint as ckpt_lib
@@ -89,6 +91,9 @@ def main():
   ap.add_argument("--ckpt", default="assets/checkpoints/reference.npz", help="--suite-time: the policy")
   ap.add_argument("--suite-per-item", default=None, metavar="SUITES",
                   help="--suite-time: also run these suites per item and compare success counts")
+  ap.add_argument("--report-dir", default=None, metavar="DIR",
+                  help="--suite-time: write the warm run's per-item table there (report.md, rows.json), "
+                       "as python -m ucag_jax.eval does")
   breakdown_lib.add_args(ap)
   a = ap.parse_args()
   if a.c_worker:
@@ -172,7 +177,8 @@ def suite_time(a, backend):
   mode = rec.get("mode", "learned") if isinstance(rec, dict) else "learned"  # as `python -m ucag_jax.eval` does
   pol = policies.LearnedPolicy(params, cfg, mode, k=a.k)
   n_ep = a.episodes or suites.FULL_EPISODES
-  items = [i for s in suites.resolve(a.suite_time) for i in s.items][:a.items]
+  named = [(s.name, i) for s in suites.resolve(a.suite_time) for i in s.items][:a.items]
+  items = [i for _, i in named]
   groups = batch_lib.by_embodiment(items)
   print(f"backend {backend}, device {jax.devices()[0].device_kind}, checkpoint {path} ({mode}, {cfg.image_size}px, "
         f"k={a.k}), suites {a.suite_time}: {len(items)} items x {n_ep} episodes, chunk {a.chunk}")
@@ -180,7 +186,7 @@ def suite_time(a, backend):
         "| env steps/s (warm) | successes cold / warm |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
   counter = _timing.Compiles()
   tot = dict(items=0, episodes=0, steps=0, n=0, cs=0.0, cold=0.0, warm=0.0, ok=[0, 0])
-  one_ok = {}
+  one_ok, finals = {}, {}
   for emb, its in groups.items():
     env = batch_lib.suite_env(emb, backend=backend, image_size=cfg.image_size)
     walls, oks = [], []
@@ -193,6 +199,8 @@ def suite_time(a, backend):
       if run == 0:
         n_comp, comp_s = counter.n, counter.s
     one_ok.update({(it.embodiment, it.task, str(it.perturbation)): ok for it, ok in zip(its, oks[1])})
+    for it, r in zip(its, res):
+      finals[id(it)] = (int(r.success.sum()), int(r.final_success.sum()), walls[1] / len(its))
     steps = sum(n_ep * rollout.MAX_STEPS[tasks.get_task(it.task).family] for it in its)
     print(f"| {emb} | {len(its)} | {len(its) * n_ep} | {steps} | {n_comp} | {comp_s:.1f} | {walls[0]:.1f} "
           f"| {walls[1]:.1f} | {steps / walls[1]:,.0f} | {sum(oks[0])} / {sum(oks[1])} |", flush=True)
@@ -203,6 +211,15 @@ def suite_time(a, backend):
   print(f"| **all** | {tot['items']} | {tot['episodes']} | {tot['steps']} | {tot['n']} | {tot['cs']:.1f} "
         f"| {tot['cold']:.1f} | {tot['warm']:.1f} | {tot['steps'] / max(tot['warm'], 1e-9):,.0f} "
         f"| {tot['ok'][0]} / {tot['ok'][1]} |")
+  if a.report_dir:
+    rows = []
+    for name, it in named:
+      ok, final, sec = finals[id(it)]
+      rows.append(report_lib.Row(name, it.embodiment, it.task, it.family, ok, n_ep, final, sec))
+    meta = {"checkpoint": str(path), "mode": mode, "backend": backend, "device": jax.devices()[0].device_kind,
+            "episodes per item": n_ep, "k (steps per chunk)": a.k, "image size": cfg.image_size,
+            "batching": f"one batch per embodiment, chunk {a.chunk} (the warm run of bench_eval.py --suite-time)"}
+    print(f"per-item table: {report_lib.write_report(a.report_dir, rows, meta)}")
   if a.suite_per_item:
     same, n = True, 0
     t0 = time.perf_counter()
