@@ -223,3 +223,32 @@ def test_finite_for_random_finite_inputs(seed, log_scale, damping):
 
 
 _translate_jit = jax.jit(lambda g, s, T, J, msk, lam: ucag_jax.translate(g, s, T, J, state_mask=msk, damping_m=lam))
+
+
+_MANY_BATCHED = """
+import jax, jax.numpy as jnp
+from ucag_jax import anchors as A, translation as TR
+geom = A.robot_geometry("panda")
+state = jnp.zeros(80)
+J = TR.anchor_jacobian(geom.chain, A.chain_q(geom, state), geom)
+B = 512
+g = 0.01 * jnp.ones((B, 30, 30)) * (1 + jnp.arange(B)[:, None, None] / B)
+m = jnp.ones((B, 30, 30), bool).at[::2, 5, 3].set(False)  # a batched mask: vmap runs both factorisation paths
+f = jax.jit(jax.vmap(lambda g_, m_: TR.translate(g_, state, jnp.eye(4), J, robot=geom, motion_mask=m_)))
+for _ in range(3):
+  u, mask = f(g, m)
+  jax.block_until_ready(u)
+print("finite", bool(jnp.all(jnp.isfinite(u))))
+"""
+
+
+def test_many_batched_translates_finish():
+  # jaxlib 0.10's batched LAPACK kernels could wait forever on each other inside a 2-thread pool when
+  # two ran at once (translation.py's note); here hundreds of vmapped translates must return.
+  import os
+  import subprocess
+  import sys
+  r = subprocess.run([sys.executable, "-c", _MANY_BATCHED], env={**os.environ, "JAX_PLATFORMS": "cpu"},
+                     capture_output=True, text=True, timeout=120)
+  assert r.returncode == 0, r.stderr[-2000:]
+  assert "finite True" in r.stdout

@@ -195,14 +195,22 @@ def test_shared_mask_factorises_once_not_per_step():
   geom, g, state, T, J = _setup("gr1", jnp.float32)
   f = jax.jit(lambda g_, s, T_, J_: TR.translate(g_, s, T_, J_, robot=geom))
   hlo = f.lower(g, state, T, J).compile().as_text()
-  potrf = [ln for ln in hlo.splitlines() if "potrf" in ln and "custom-call(" in ln]
-  assert potrf, "no Cholesky in the compiled translate"
-  # One (14, 14) factorisation with H right-hand sides; today's main factorises f32[H,14,14].
-  assert all("f32[14,14]" in ln for ln in potrf) and len(potrf) == 1, potrf
+  # One (14, 14) factorisation with H right-hand sides: no (H, 14, 14) stack is left once XLA folds the
+  # cond (on a CPU: the three 14-step loops of translation._cholesky_loop / _cho_solve_loop).
+  assert "f32[14,14]" in hlo and f"f32[{H},14,14]" not in hlo
+  assert hlo.count("while(") == (3 if jax.devices()[0].platform == "cpu" else 0)
   # With a traced motion mask the per-step path exists too, behind a cond on "every step keeps the same rows".
   hlo_m = jax.jit(lambda m: TR.translate(g, state, T, J, robot=geom, motion_mask=m)).lower(
       jnp.ones((H, 30), bool)).as_text()
   assert "stablehlo.case" in hlo_m or "stablehlo.if" in hlo_m
+
+
+def test_no_lapack_kernels_on_the_cpu():
+  # translation.py's note: jaxlib 0.10's batched LAPACK kernels can deadlock each other on a small CPU.
+  geom, g, state, T, J = _setup("gr1", jnp.float32)
+  hlo = jax.jit(lambda m: TR.translate(g, state, T, J, robot=geom, motion_mask=m)).lower(
+      jnp.ones((H, 30), bool)).compile().as_text()
+  assert [ln for ln in hlo.splitlines() if "custom-call(" in ln] == []
 
 
 # ---- clear errors ---------------------------------------------------------------------------------------

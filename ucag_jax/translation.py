@@ -146,15 +146,62 @@ def _rotation(T: jax.Array, dtype) -> jax.Array:
   return jnp.sum(R[:, :, None] * (1.5 * jnp.eye(3, dtype=dtype) - 0.5 * RtR)[None], axis=1)
 
 
+# On a CPU the 14x14 factorisation is written out in jnp ops instead of ``lax.linalg.cholesky`` /
+# ``triangular_solve``. There those lower to jaxlib 0.10's LAPACK kernels, which split a batch over
+# XLA's intra-op thread pool and wait for the pieces from inside that pool: two such kernels at once
+# (vmap turns the ``lax.cond`` below into both branches) can hold every thread of a small pool and
+# wait forever. On this 2-core CPU the policy's batched translate hung from about 150 environments
+# (``tests/test_translation.py::test_many_batched_translates_finish``). The loops cost about what
+# the kernels did in a batch, about twice in a single call (``experiments/bench_factor.py``). GPUs
+# keep ``lax.linalg``.
 def _cholesky(M: jax.Array) -> jax.Array:
-  """Lower Cholesky factor of SPD ``(*, n, n)`` (``M`` is symmetric by construction: no symmetrising)."""
-  return jax.lax.linalg.cholesky(M, symmetrize_input=False)
+  """Lower Cholesky factor of SPD ``(*, n, n)`` (``M`` is symmetric by construction: no symmetrising).
+
+  On a CPU :func:`_cholesky_loop` (see the note above); elsewhere ``lax.linalg.cholesky``.
+  """
+  return jax.lax.platform_dependent(M, cpu=_cholesky_loop,
+                                    default=lambda M_: jax.lax.linalg.cholesky(M_, symmetrize_input=False))
 
 
 def _cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
-  """``(L Lᵀ)⁻¹ b`` for ``L (*, n, n)``, ``b (*, n, k)``."""
-  y = jax.lax.linalg.triangular_solve(L, b, left_side=True, lower=True)
-  return jax.lax.linalg.triangular_solve(L, y, left_side=True, lower=True, transpose_a=True)
+  """``(L Lᵀ)⁻¹ b`` for ``L (*, n, n)``, ``b (*, n, k)``: on a CPU :func:`_cho_solve_loop`, elsewhere
+  two ``lax.linalg.triangular_solve``."""
+  def lapack(L_, b_):
+    y = jax.lax.linalg.triangular_solve(L_, b_, left_side=True, lower=True)
+    return jax.lax.linalg.triangular_solve(L_, y, left_side=True, lower=True, transpose_a=True)
+  return jax.lax.platform_dependent(L, b, cpu=_cho_solve_loop, default=lapack)
+
+
+def _cholesky_loop(M: jax.Array) -> jax.Array:
+  """:func:`_cholesky` without LAPACK: column by column (Cholesky-Crout) in a ``fori_loop`` over the n
+  columns; column j is ``(M[:, j] - L L[j, :]ᵀ) / L[j, j]`` on and below the diagonal."""
+  n = M.shape[-1]
+  below = jnp.arange(n)
+
+  def column(j, L):  # L holds the columns < j, zeros elsewhere
+    row_j = jax.lax.dynamic_index_in_dim(L, j, axis=-2, keepdims=False)           # (*, n)
+    c = jax.lax.dynamic_index_in_dim(M, j, axis=-1, keepdims=False) - jnp.einsum("...ik,...k->...i", L, row_j)
+    d = jnp.sqrt(jax.lax.dynamic_index_in_dim(c, j, axis=-1))                     # (*, 1)
+    return jax.lax.dynamic_update_index_in_dim(L, jnp.where(below >= j, c / d, 0)[..., None], j, axis=-1)
+
+  return jax.lax.fori_loop(0, n, column, jnp.zeros_like(M))
+
+
+def _cho_solve_loop(L: jax.Array, b: jax.Array) -> jax.Array:
+  """:func:`_cho_solve` without LAPACK: forward then back substitution, one ``fori_loop`` each (the
+  rows not solved yet are zero in the carry)."""
+  n = L.shape[-1]
+  diag = jnp.diagonal(L, axis1=-2, axis2=-1)[..., None]  # (*, n, 1)
+
+  def solve(A, rhs, order):  # A triangular with diagonal `diag`; rows taken in `order(m)`
+    def row(m, x):
+      i = order(m)
+      r = jax.lax.dynamic_index_in_dim(rhs, i, axis=-2) - jax.lax.dynamic_index_in_dim(A, i, axis=-2) @ x
+      return jax.lax.dynamic_update_index_in_dim(x, r / jax.lax.dynamic_index_in_dim(diag, i, axis=-2), i, axis=-2)
+    return jax.lax.fori_loop(0, n, row, jnp.zeros_like(rhs))
+
+  y = solve(L, b, lambda m: m)                                   # L y = b
+  return solve(jnp.swapaxes(L, -1, -2), y, lambda m: n - 1 - m)  # Lᵀ x = y
 
 
 # Per arm, the 7 task rows are [p0 xyz, p1 xyz, ψ]; a row's mask is its anchor's (all three camera
