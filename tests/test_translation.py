@@ -242,9 +242,11 @@ print("finite", bool(jnp.all(jnp.isfinite(u))))
 """
 
 
+@pytest.mark.slow
 def test_many_batched_translates_finish():
   # jaxlib 0.10's batched LAPACK kernels could wait forever on each other inside a 2-thread pool when
-  # two ran at once (translation.py's note); here hundreds of vmapped translates must return.
+  # two ran at once (translation.py's note); here hundreds of vmapped translates must return (slow set:
+  # a subprocess; test_translation_hardening.py::test_no_lapack_kernels_on_the_cpu is the fast check).
   import os
   import subprocess
   import sys
