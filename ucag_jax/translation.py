@@ -151,9 +151,9 @@ def _rotation(T: jax.Array, dtype) -> jax.Array:
 # XLA's intra-op thread pool and wait for the pieces from inside that pool: two such kernels at once
 # (vmap turns the ``lax.cond`` below into both branches) can hold every thread of a small pool and
 # wait forever. On this 2-core CPU the policy's batched translate hung from about 150 environments
-# (``tests/test_translation.py::test_many_batched_translates_finish``, slow set). The loops cost about what
-# the kernels did in a batch, about twice in a single call (``experiments/bench_factor.py``). GPUs
-# keep ``lax.linalg``.
+# (``tests/test_translation.py::test_many_batched_translates_finish``, slow set). The loops cost
+# what the kernels did in a batch and ~1.2x in a single call (``experiments/bench_factor.py``).
+# GPUs keep ``lax.linalg``.
 def _cholesky(M: jax.Array) -> jax.Array:
   """Lower Cholesky factor of SPD ``(*, n, n)`` (``M`` is symmetric by construction: no symmetrising).
 
