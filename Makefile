@@ -22,13 +22,19 @@ $(STAMP): pyproject.toml
 ## setup: create .venv and install the package (editable) with its dev extra
 setup: $(STAMP)
 
+# Test processes (pytest-xdist): one per core, at most 8; each test file stays in one process (its
+# module fixtures are built once). Most of a test's time is one XLA compile, single-threaded, so two
+# processes on the 2-core CI machine take 11 min where one took 18 (TEST_WORKERS=0: one process).
+TEST_WORKERS ?= auto
+PYTEST := JAX_PLATFORMS=cpu $(PY) -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --maxprocesses 8 --dist loadfile)
+
 ## test: the unit suite (sets up first if needed; slow checks excluded)
 test: $(STAMP)
-	JAX_PLATFORMS=cpu $(PY) -m pytest -q
+	$(PYTEST)
 
 ## test-slow: only the checks marked slow
 test-slow: $(STAMP)
-	JAX_PLATFORMS=cpu $(PY) -m pytest -q -m slow
+	$(PYTEST) -m slow
 
 ## data: generate the default demonstration mixture under runs/data/default (resumable; ARGS="--scale 20" etc.)
 data: $(STAMP)

@@ -109,18 +109,25 @@ def test_bar_plot_at_zero_and_full_success(tmp_path):
 
 
 def test_parts_merge_into_the_suites_order(tmp_path):
-  """``--part I/N`` runs share an evaluation; ``--merge`` joins them in the suites' own order."""
+  """``--part I/N`` runs share an evaluation; ``--merge`` joins them in the suites' own order.
+
+  Two items of two suites (one per part, the same batch shape, so the second part reuses the first
+  one's compiled programs); the parts are merged in reverse, and the rows still come out in the
+  suites' order.
+  """
   from ucag_jax.eval import __main__ as cli
   from ucag_jax.eval import report, suites
-  common = ["--mode", "oracle", "--suite", "single_arm,human_only", "--episodes", "1", "--max-steps", "2",
-            "--videos", "0", "--image-size", "16", "--backend", "c"]
+  common = ["--mode", "oracle", "--suite", "single_arm,human_only", "--tasks", "pick_cube,pick_bread",
+            "--episodes", "1", "--max-steps", "2", "--videos", "0", "--image-size", "16", "--backend", "c"]
   for i in (0, 1):
     assert cli.main(common + ["--part", f"{i}/2", "--out", str(tmp_path / f"p{i}")]) == 0
   part0, _ = report.read_rows(str(tmp_path / "p0"))
-  assert len(part0) == 2  # the first block of the five items
-  assert cli.main(["--merge", str(tmp_path / "p0"), str(tmp_path / "p1"), "--out", str(tmp_path / "all")]) == 0
+  assert [(r.suite, r.task) for r in part0] == [("single_arm", "pick_cube")]  # the first block
+  assert cli.main(["--merge", str(tmp_path / "p1"), str(tmp_path / "p0"), "--out", str(tmp_path / "all")]) == 0
   rows, meta = report.read_rows(str(tmp_path / "all"))
-  want = [(s.name, i.task) for s in suites.resolve("single_arm,human_only") for i in s.items]
+  want = [(s.name, i.task) for s in suites.resolve("single_arm,human_only") for i in s.items
+          if i.task in ("pick_cube", "pick_bread")]
+  assert want == [("single_arm", "pick_cube"), ("human_only", "pick_bread")]
   assert [(r.suite, r.task) for r in rows] == want and "merged from" in meta
   assert (tmp_path / "all" / "report.md").exists()
   with pytest.raises(SystemExit, match="not an evaluation run directory"):
