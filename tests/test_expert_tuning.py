@@ -67,16 +67,16 @@ def test_the_committed_sweep_files_check_against_the_handover_tuning(path):
 
 
 def test_a_tuning_variant_reaches_the_plan():
-  """``Expert(env, tuning=...)``: panda pick_cube lifted 5 cm higher plans its "lift" phase 5 cm
-  higher and nothing else; a tuning of another plan's type is refused."""
+  """``Expert(env, tuning=...)``: panda pick_cube lifted 5 cm higher plans its "lift" and "hold" phases
+  5 cm higher and nothing else; a tuning of another plan's type is refused."""
   env = envs.Env("panda", tasks.get_task("pick_cube"), backend="c", image_size=8)
   state = env.reset_batch(experts.seed_keys([0]))
   obs = env.observe(state)
   base = experts.Expert(env)
   high = experts.Expert(env, tuning=dataclasses.replace(base.tuning, lift_m=base.tuning.lift_m + 0.05))
   a, b = (np.asarray(e.scripts(state, obs).target_world)[0] for e in (base, high))
-  k = base.scripts(state, obs).phase_index("lift")
-  np.testing.assert_allclose(b[k, 0] - a[k, 0], [0.0, 0.0, 0.05], atol=1e-6)
+  k = [base.scripts(state, obs).phase_index(name) for name in ("lift", "hold")]
+  np.testing.assert_allclose(b[k, 0] - a[k, 0], [[0.0, 0.0, 0.05]] * 2, atol=1e-6)
   np.testing.assert_array_equal(np.delete(b, k, axis=0), np.delete(a, k, axis=0))
   with pytest.raises(TypeError, match="must be a PandaTuning"):
     experts.Expert(env, tuning=handover.TUNING)

@@ -84,7 +84,7 @@ def test_end_phase_is_validated_and_sets_the_step_a_success_may_end_the_episode(
   scripts = expert.scripts(state, env.observe(state))
   ends = np.asarray(scripts.phase_end)
   np.testing.assert_array_equal(expert.end_start(scripts), ends[:, -2])
-  assert scripts.phase_names == ("above", "descend", "approach", "close", "lift")
+  assert scripts.phase_names == ("above", "descend", "approach", "close", "lift", "hold")
   for name, want in (("approach", ends[:, 1]), ("above", np.zeros(2))):
     monkeypatch.setitem(registry._SPECS, ("pick_cube", "single_arm"), dataclasses.replace(spec, end_phase=name))
     assert experts.Expert(env).end_phase == name

@@ -48,6 +48,13 @@ class PandaTuning:
   # still frame after that looks alike but has another label (lift now / later), which the policy
   # averages into no lift (12 steps: 4/20 closed-loop picks, 6: 13/20; expert 40/40 at both).
   close_steps: int = 6
+  # Steps a pick holds the object still at the lift's top, its plan's last phase. A demonstration ends
+  # once the success check has held settle_steps steps in the last phase: with the lift last that
+  # is ~5 steps after the object clears the check's 5 cm, so nothing labels the rest of the lift or
+  # holding it, and closed-loop picks stalled under 5 cm or dropped the cube later
+  # (experiments/results/grounded_policy_cpu.md section 10). With the hold last the demonstrations
+  # label the whole lift and the hold.
+  hold_steps: int = 10
 
 
 TUNING = PandaTuning()
@@ -65,6 +72,12 @@ def _panda_pick(t: PandaTuning, pos, grasp_dz_m=0.0):
           Phase(up(at, 0.03), 1.0, 10, align=(True, False), max_step_m=0.015, name="descend"),
           Phase(at, 1.0, 12, align=(True, False), max_step_m=0.006, name="approach"),  # slow near the object: no shove
           Phase(at, 0.0, t.close_steps, name="close")]
+
+
+def _panda_lift_hold(t: PandaTuning, pos):
+  """lift ``t.lift_m`` above ``pos``, then hold it there (the plan's last phase)."""
+  top = up(pos, t.lift_m)
+  return [Phase(top, 0.0, 30, max_step_m=t.slow_m, name="lift"), Phase(top, 0.0, t.hold_steps, name="hold")]
 
 
 def _panda_place(t: PandaTuning, at_world, carry_z_m):
@@ -105,14 +118,14 @@ def _panda_cube_script(t: PandaTuning, phases, scene, qpos, cube_choice, R_world
 @register("pick_cube", "single_arm", tuning=TUNING)
 def panda_pick_cube(scene, task, params, p1_world, R_world, qpos, t: PandaTuning):
   pos, _ = chosen_object(scene, qpos, CUBES, params.choice[0])
-  phases = _panda_pick(t, pos) + [Phase(up(pos, t.lift_m), 0.0, 30, max_step_m=t.slow_m, name="lift")]
+  phases = _panda_pick(t, pos) + _panda_lift_hold(t, pos)
   return _panda_cube_script(t, phases, scene, qpos, params.choice[0], R_world)
 
 
 @register("pick_bread", "single_arm", tuning=TUNING)
 def panda_pick_bread(scene, task, params, p1_world, R_world, qpos, t: PandaTuning):
   pos, yaw = object_pose(scene, qpos, "bread")
-  phases = _panda_pick(t, pos) + [Phase(up(pos, t.lift_m), 0.0, 30, max_step_m=t.slow_m, name="lift")]
+  phases = _panda_pick(t, pos) + _panda_lift_hold(t, pos)
   # Close across the loaf: the gripper's x axis along the bread's y axis (mod pi).
   return script_from_phases(phases, yaw_target_rad=_yaws(yaw + np.pi / 2), yaw_period_rad=(np.pi, np.pi),
                             approach_world=_P_APPROACH)
