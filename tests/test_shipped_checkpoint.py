@@ -1,5 +1,5 @@
-"""The shipped checkpoint (``assets/checkpoints/reference.npz``, bfloat16 on disk, float32 once
-loaded) loads with its config as the README shows, and predicts finite motion and commands of the
+"""The shipped checkpoint (``assets/checkpoints/reference.npz``, float32 on disk; bfloat16 files load
+as float32 too) loads with its config as the README shows, and predicts finite motion and commands of the
 documented shapes."""
 
 import os
