@@ -22,6 +22,17 @@ outcome that holds:
   lifted too little       the target rose 2 cm but never ``predicates.LIFT_M`` above its rest
   lifted, not held        lifted enough, but never while within ``HOLD_DIST_M`` of the grasp point
 
+A task that carries the named object to a second one (place_cube_on_plate,
+stack_cubes: the instruction names two) has its lifted failures split by where
+the object went after its first lift, against the second object's position
+(the goal, compared in the table plane, :data:`GOAL_XY_M`):
+
+  carried, dropped on the way   it left the grasp point while the hand was still closed,
+                                away from the goal
+  carried, released off goal    the hand opened with the object away from the goal
+  carried, released on goal     the hand opened over the goal, the check never held
+  carried, never released       the hand is still closed at the last step
+
 "Closed" is the hand slot below half its value at the episode's start (the
 panda's finger opening, m). The outcomes after "never reached" describe tasks
 that lift the named object (pick, place, stack); a push never lifts, so its
@@ -48,8 +59,12 @@ from ucag_jax.sim.tasks import predicates
 
 REACH_M = 0.03
 RISE_M = 0.02
+GOAL_XY_M = 0.04
+CARRY_TASKS = ("place_cube_on_plate", "stack_cubes")
+CARRY_OUTCOMES = ("carried, dropped on the way", "carried, released off goal", "carried, released on goal",
+                  "carried, never released")
 OUTCOMES = ("success", "success, then dropped", "wrong object", "never reached", "closed, no lift",
-            "reached, never closed", "lifted too little", "lifted, not held")
+            "reached, never closed", "lifted too little", "lifted, not held") + CARRY_OUTCOMES
 
 
 def run(env, pol, seeds, max_steps: int):
@@ -88,7 +103,7 @@ def run(env, pol, seeds, max_steps: int):
               choice=np.asarray(state.task.choice))
 
 
-def classify(trace: dict, target, rest_z_m) -> list[str]:
+def classify(trace: dict, target, rest_z_m, goal=None) -> list[str]:
   """One outcome (:data:`OUTCOMES`) per episode of a :func:`run` trace (numpy only).
 
   Args:
@@ -96,6 +111,8 @@ def classify(trace: dict, target, rest_z_m) -> list[str]:
       ``ever (B,)`` and ``final (B,)``.
     target: ``(B,)`` index of the object the instruction names first, per episode.
     rest_z_m: ``(O,)`` each object's centre height resting on the table (m).
+    goal: ``(B,)`` index of the object the target is carried to (the second named), or ``None``
+      for tasks that carry nothing; with it, lifted failures become :data:`CARRY_OUTCOMES`.
   """
   rise = trace["obj"][..., 2] - trace["obj"][:1, ..., 2]                      # (T+1, B, O)
   dist = np.linalg.norm(trace["obj"] - trace["grasp"][:, :, None], axis=-1)   # (T+1, B, O)
@@ -121,9 +138,26 @@ def classify(trace: dict, target, rest_z_m) -> list[str]:
       out.append("closed, no lift" if closed[first_reach:, b].any() else "reached, never closed")
     elif not lifted.any():
       out.append("lifted too little")
-    else:  # lifted, the check never held: never near enough the grasp point while lifted
+    elif goal is None:  # lifted, the check never held: never near enough the grasp point while lifted
       out.append("lifted, not held")
+    else:
+      out.append(_carry_outcome(trace, b, tgt, int(goal[b]), lifted, closed[:, b]))
   return out
+
+
+def _carry_outcome(trace: dict, b: int, tgt: int, goal: int, lifted, closed) -> str:
+  """Where episode ``b``'s target went after its first lift (``lifted (T+1,)``, ``closed (T+1,)`` bool)."""
+  t0 = int(np.flatnonzero(lifted)[0])
+  off_goal = np.linalg.norm(trace["obj"][:, b, tgt, :2] - trace["obj"][:, b, goal, :2], axis=-1) > GOAL_XY_M
+  near = np.linalg.norm(trace["obj"][:, b, tgt] - trace["grasp"][:, b], axis=-1) <= predicates.HOLD_DIST_M
+  after = np.arange(len(closed)) >= t0
+  opened = np.flatnonzero(after & ~closed)
+  lost = np.flatnonzero(after & closed & ~near & off_goal)
+  if len(lost) and (not len(opened) or lost[0] < opened[0]):
+    return "carried, dropped on the way"
+  if not len(opened):
+    return "carried, never released"
+  return "carried, released off goal" if off_goal[opened[0]] else "carried, released on goal"
 
 
 def targets_and_rest(env, choice) -> tuple[np.ndarray, np.ndarray]:
@@ -132,6 +166,14 @@ def targets_and_rest(env, choice) -> tuple[np.ndarray, np.ndarray]:
   names = list(st.object_names)
   target = np.array([names.index(env.task.named_objects(c)[0]) for c in np.asarray(choice)])
   return target, float(st.table_top_z) + np.asarray(st.obj_half)[:, 2]
+
+
+def carry_goals(env, choice):
+  """``(B,)`` index of the object the target is carried to, for tasks in :data:`CARRY_TASKS`; else ``None``."""
+  if env.task.name not in CARRY_TASKS:
+    return None
+  names = list(env.static.object_names)
+  return np.array([names.index(env.task.named_objects(c)[1]) for c in np.asarray(choice)])
 
 
 def main():
@@ -160,7 +202,7 @@ def main():
     pol = policies.OraclePolicy(env)
   max_steps = a.max_steps or rollout.MAX_STEPS[task.family]
   trace = run(env, pol, seeds, max_steps)
-  out = classify(trace, *targets_and_rest(env, trace["choice"]))
+  out = classify(trace, *targets_and_rest(env, trace["choice"]), goal=carry_goals(env, trace["choice"]))
   counts = collections.Counter(out)
   print(f"{path}; {a.embodiment}/{a.task}, {len(seeds)} suite seeds, k={pol.k}, translator {a.mode}, "
         f"{max_steps} control steps, C backend\n")

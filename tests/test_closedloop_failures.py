@@ -64,3 +64,34 @@ def test_the_target_is_per_episode():
   ep = _episode(grasp_to=1, lift=0.1, lift_obj=1, close_at=8)
   out = cf.classify(_trace([ep, ep], [False, False], [False, False]), target=np.array([0, 1]), rest_z_m=REST)
   assert out == ["wrong object", "lifted, not held"]
+
+
+def _carry(T=30, release_at=None, release_xy=(0.0, 0.0), drop_at=None):
+  """Cube 0 is lifted 10 cm at step 10 and carried towards object 1 (the goal, at x = 0.2); the hand
+  opens at ``release_at`` with the cube at ``release_xy``, or the cube falls out at ``drop_at``."""
+  obj, grasp, hand = _episode(T=T, grasp_to=0, lift=0.1, close_at=8)
+  for t in range(10, T + 1):
+    obj[t, 0, 0] = min(0.2, 0.02 * (t - 10))
+    grasp[t] = obj[t, 0]
+  if release_at is not None:
+    obj[release_at:, 0, :2] = release_xy
+    grasp[release_at:] = obj[release_at:, 0]
+    hand[release_at:] = 0.04
+  if drop_at is not None:
+    obj[drop_at:, 0] = (obj[drop_at, 0, 0], 0.0, 0.02)  # fell back onto the table, hand still closed
+  return obj, grasp, hand
+
+
+def test_a_carry_task_says_where_the_lifted_object_went():
+  eps = [_carry(drop_at=14),                                 # fell out at x = 0.08, 12 cm from the goal
+         _carry(release_at=15, release_xy=(0.1, 0.0)),       # opened 10 cm short of the goal
+         _carry(release_at=25, release_xy=(0.2, 0.01)),      # opened over the goal: not resting on it
+         _carry()]                                           # carried to the goal, never opened
+  n = len(eps)
+  out = cf.classify(_trace(eps, [False] * n, [False] * n), target=np.zeros(n, int), rest_z_m=REST,
+                    goal=np.ones(n, int))
+  assert out == ["carried, dropped on the way", "carried, released off goal", "carried, released on goal",
+                 "carried, never released"]
+  assert set(out) <= set(cf.OUTCOMES)
+  # Without a goal the same episodes keep the pick outcome.
+  assert cf.classify(_trace(eps[:1], [False], [False]), target=np.zeros(1, int), rest_z_m=REST) == ["lifted, not held"]
