@@ -6,6 +6,10 @@ human hand: a miniature of the default mixture.
 """
 
 import dataclasses
+import os
+import subprocess
+import sys
+import time
 
 import mujoco
 import numpy as np
@@ -289,3 +293,60 @@ def test_generator_parts_cover_every_shard_once(mixture):
   assert got == stats and missing == []
   got, missing = generate.on_disk(root, ("panda",), 4, 2, tasks=("pick_cube",))
   assert missing == ["panda__pick_cube__001.h5"]
+
+
+def test_the_episode_cache_is_bounded_in_megabytes(mixture):
+  """``cache_mb`` evicts least recently used episodes once their decoded arrays pass the bound."""
+  root, _ = mixture
+  cfg = loader.LoaderConfig(**PLAIN, batch_size=4, n_views=2, image_size=S)
+  ld = loader.Loader(str(root), cfg, seed=0)
+  one = loader._nbytes(ld.episode(0))
+  assert one > 0 and ld._cache_bytes == one
+  limit = 1.5 * one
+  small = loader.Loader(str(root), dataclasses.replace(cfg, cache_mb=limit / 2**20), seed=0)
+  sizes = []
+  for i in range(small.n_episodes):
+    sizes.append(loader._nbytes(small.episode(i)))
+    assert list(small._cache)[-1] == i  # the episode read last always stays
+    assert small._cache_bytes == sum(loader._nbytes(e) for e in small._cache.values())
+    assert len(small._cache) == 1 or small._cache_bytes <= limit
+  assert len(small._cache) < small.n_episodes and small.n_episodes >= 3
+  with pytest.raises(ValueError, match="cache_mb"):
+    loader.LoaderConfig(cache_mb=-1)
+
+
+def test_a_loader_worker_exits_when_its_parent_is_killed(mixture, tmp_path):
+  """A training run killed with SIGKILL leaves no ParallelLoader worker behind (they exit within ~1 s)."""
+  root, _ = mixture
+  pids = tmp_path / "pids"
+  code = f"""
+import os, sys
+sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r})
+from _loader_child import start
+start({str(root)!r}, {str(pids)!r}, {S})
+"""
+  child = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "JAX_PLATFORMS": "cpu"},
+                           cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  deadline = time.time() + 240
+  while not (pids.exists() and pids.read_text().endswith("\n")) and time.time() < deadline:
+    assert child.poll() is None, "the child failed before starting its workers"
+    time.sleep(0.5)
+  workers = [int(p) for p in pids.read_text().split()]
+  assert workers and all(_alive(p) for p in workers)
+  child.kill()
+  child.wait()
+  deadline = time.time() + 20
+  while any(_alive(p) for p in workers) and time.time() < deadline:
+    time.sleep(0.2)
+  left = [p for p in workers if _alive(p)]
+  for p in left:  # do not leave them holding memory after a failure
+    os.kill(p, 9)
+  assert not left, "loader workers outlived their killed parent"
+
+
+def _alive(pid: int) -> bool:
+  try:
+    with open(f"/proc/{pid}/stat") as f:
+      return f.read().split()[2] != "Z"  # a zombie has exited
+  except FileNotFoundError:
+    return False

@@ -103,6 +103,10 @@ class LoaderConfig:
     decision_frames, decision_prob, decision_weight: see the module docstring.
     include_failed: keep episodes whose ``meta.success`` is False.
     cache_episodes: episodes kept in memory (least recently used evicted).
+    cache_mb: and at most this many megabytes of them (decoded arrays; the
+      episode read last always stays), per loader process: a :class:`~ucag_jax.data.prefetch.ParallelLoader` worker
+      keeps its own cache, so ``workers * cache_mb`` bounds the total. A 64 px
+      two-view pick episode is about 6 MB decoded.
     reindex_every: re-read the store every this many steps, so shards written
       while training runs join the mixture (:mod:`ucag_jax.data.growing`);
       0: never (the shards present when the loader starts are all it reads).
@@ -127,11 +131,15 @@ class LoaderConfig:
   decision_weight: float = 2.0
   include_failed: bool = False
   cache_episodes: int = 4096
+  cache_mb: float = 4096.0
   reindex_every: int = 0
 
   def __post_init__(self):
     if self.batch_size < 1 or self.n_views < 1 or self.image_size < 8 or self.horizon < 1:
       raise ValueError(f"LoaderConfig: batch_size, n_views, horizon must be >= 1 and image_size >= 8; got {self}")
+    if not self.cache_episodes >= 0 or not self.cache_mb >= 0:
+      raise ValueError(f"LoaderConfig: cache_episodes and cache_mb must be >= 0, got {self.cache_episodes} and "
+                       f"{self.cache_mb}")
     if not isinstance(self.reindex_every, int) or isinstance(self.reindex_every, bool) or self.reindex_every < 0:
       raise ValueError(f"LoaderConfig.reindex_every must be an int >= 0 steps (0: never re-index), got "
                        f"{self.reindex_every!r}")
@@ -139,6 +147,11 @@ class LoaderConfig:
       schema.domain_index(d)
       if not w >= 0:
         raise ValueError(f"LoaderConfig.domain_weights: weight of {d!r} must be >= 0, got {w}")
+
+
+def _nbytes(ep: schema.Episode) -> int:
+  """Bytes of an episode's arrays (what the loader's cache holds)."""
+  return sum(v.nbytes for v in vars(ep).values() if isinstance(v, np.ndarray))
 
 
 # ---- stage 1: the index -----------------------------------------------------------------------
@@ -379,6 +392,7 @@ class Loader:
     self._mixtures: dict[int, _Mixture] = {}
     self._mixture(self._ends[0] if self._ends else len(index.entries))  # checks the weights
     self._cache: collections.OrderedDict[int, schema.Episode] = collections.OrderedDict()
+    self._cache_bytes = 0
     self.read_failures = collections.Counter()  # exception type -> episodes excluded for it
     self.bad_episodes: set[int] = set()  # index entries that failed to read (see _readable)
 
@@ -515,8 +529,10 @@ class Loader:
       return self._cache[i]
     ep = self.index.entries[i].read()
     self._cache[i] = ep
-    while len(self._cache) > self.cfg.cache_episodes:
-      self._cache.popitem(last=False)
+    self._cache_bytes += _nbytes(ep)
+    limit = self.cfg.cache_mb * 2**20
+    while len(self._cache) > 1 and (len(self._cache) > self.cfg.cache_episodes or self._cache_bytes > limit):
+      self._cache_bytes -= _nbytes(self._cache.popitem(last=False)[1])
     return ep
 
   # ---- sampling ---------------------------------------------------------------------------------

@@ -16,6 +16,8 @@ every worker samples the same mixture the parent decided for that step.
 
 Workers are started with ``spawn`` (never ``fork``: the parent holds JAX's
 runtime threads) and pinned to JAX's CPU platform, so they take no GPU memory.
+A worker exits by itself within a second once its parent is gone (a killed
+training run would otherwise leave workers holding their episode caches).
 
 ::
 
@@ -29,6 +31,8 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
+import threading
+import time
 from typing import Sequence
 
 from ucag_jax.data import loader as loader_lib
@@ -37,10 +41,22 @@ from ucag_jax.data import schema
 _WORKER_LOADER: loader_lib.Loader | None = None
 
 
-def _init_worker(root, cfg: loader_lib.LoaderConfig, seed: int, history) -> None:
+def _exit_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+  """Daemon thread: end this process as soon as ``parent_pid`` is no longer its parent."""
+  def watch():
+    while os.getppid() == parent_pid:
+      time.sleep(poll_s)
+    os._exit(0)
+
+  threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def _init_worker(root, cfg: loader_lib.LoaderConfig, seed: int, history, parent_pid: int | None = None) -> None:
   """Process initialiser: JAX on the CPU only, then this worker's own loader (following the parent's
   store history, never reading the stores at re-index points itself)."""
   global _WORKER_LOADER
+  if parent_pid is not None:
+    _exit_with_parent(parent_pid)
   os.environ["JAX_PLATFORMS"] = "cpu"
   os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
   import jax  # noqa: PLC0415
@@ -82,7 +98,7 @@ class ParallelLoader:
     self.ahead = int(ahead) if ahead is not None else 2 * self.workers
     self._pool = concurrent.futures.ProcessPoolExecutor(
         max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-        initializer=_init_worker, initargs=(root, self.cfg, self.seed, self.local.history))
+        initializer=_init_worker, initargs=(root, self.cfg, self.seed, self.local.history, os.getpid()))
     self._futures: dict[int, concurrent.futures.Future] = {}
     self._next = None  # the step expected next (sequential access is prefetched)
 
@@ -119,7 +135,9 @@ class ParallelLoader:
       return self._futures.pop(step).result()
     except concurrent.futures.process.BrokenProcessPool as e:
       raise RuntimeError(f"a loader worker died while building the batch of step {step} (out of memory? "
-                         "see the worker's traceback above); retry with fewer workers (data_workers=)") from e
+                         "see the worker's traceback above); each worker caches up to "
+                         f"{self.cfg.cache_mb:g} MB of episodes: lower data.cache_mb= or use fewer workers "
+                         "(data_workers=)") from e
 
   def close(self) -> None:
     """Stop the workers (pending batches are dropped)."""
