@@ -5,6 +5,7 @@ random :class:`~ucag_jax.data.schema.Batch` es and a four-module MLP with the
 policy's top-level keys, so they do not depend on the policy or the data.
 """
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -438,3 +439,21 @@ def test_stage_chain_end_to_end(tmp_path):
   assert stages.run_stage(cfg, progress=False, tensorboard=False) == path  # already trained
   with pytest.raises(ckpt.CheckpointError, match="already trained with other settings"):
     stages.run_stage(stages.parse_overrides(cfg, ["steps=3"]), progress=False, tensorboard=False)
+  # The loader's cache sizes change memory, not batches: they never block a resume.
+  assert stages.run_stage(stages.parse_overrides(cfg, ["data.cache_mb=64", "data.cache_episodes=2"]),
+                          progress=False, tensorboard=False) == path
+  with pytest.raises(ckpt.CheckpointError, match="already trained with other settings"):
+    stages.run_stage(stages.parse_overrides(cfg, ["data.colour_jitter=0.3"]), progress=False, tensorboard=False)
+
+
+def test_resume_ignores_only_the_loaders_cache_sizes(monkeypatch):
+  """An unfinished run resumes across ``data.cache_mb`` / ``data.cache_episodes`` (memory, not batches),
+  and still refuses any other change of the data settings."""
+  from ucag_jax.train import stages
+  base = stages.parse_overrides(stages.TrainConfig(stage=1), ["data.cache_episodes=1200"])
+  monkeypatch.setattr(stages, "_saved", lambda path: stages._norm(dataclasses.asdict(base)))
+  same = stages.parse_overrides(base, ["data.cache_episodes=4096", "data.cache_mb=16000"])
+  assert stages._settings_diff("ckpt", same) == ""
+  other = stages.parse_overrides(base, ["data.colour_jitter=0.3"])
+  assert "colour_jitter" in stages._settings_diff("ckpt", other)
+  assert "steps" in stages._settings_diff("ckpt", stages.parse_overrides(base, ["steps=7"]))

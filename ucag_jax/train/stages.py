@@ -283,9 +283,24 @@ def _saved(path: str) -> dict:
   return ckpt_lib.read_meta(path).get("config", {}).get("train", {})
 
 
+#: Loader settings that change memory and speed, never the batches: a run resumes across them.
+_DATA_FREE = ("cache_episodes", "cache_mb")
+
+
+def _data_batches_depend_on(data: Any) -> Any:
+  """``data`` overrides (pairs or a mapping) without :data:`_DATA_FREE`."""
+  if isinstance(data, dict):
+    return {k: v for k, v in data.items() if k not in _DATA_FREE}
+  if isinstance(data, (list, tuple)):
+    return [kv for kv in data if not (isinstance(kv, (list, tuple)) and kv and kv[0] in _DATA_FREE)]
+  return data
+
+
 def _settings_diff(path: str, cfg: TrainConfig) -> str:
-  """``"steps: 4 -> 6, ..."`` for the resume-relevant settings that differ from ``path``'s ('' if none)."""
+  """``"steps: 4 -> 6, ..."`` for the resume-relevant settings that differ from ``path``'s ('' if none;
+  the loader's cache sizes, :data:`_DATA_FREE`, may differ)."""
   saved, now = _saved(path), _norm(dataclasses.asdict(cfg))
+  saved, now = ({**d, "data": _data_batches_depend_on(d.get("data"))} for d in (saved, now))
   return ", ".join(f"{k}: {saved.get(k)!r} -> {now.get(k)!r}" for k in _RESUME_KEYS if saved.get(k) != now.get(k))
 
 
