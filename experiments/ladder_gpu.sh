@@ -5,8 +5,10 @@
 #             per task at scale 1 (plus the mixture's noisy share), shards from FIRST_PART on (new
 #             seeds for a continued run), at most GEN_LIMIT_S
 #   train  -> stage 1 of CONFIG without stage 0 or proprio (the best cell of grounded_policy_cpu.md
-#             section 8), STEPS x BATCH, LOADER loader processes, at most TRAIN_LIMIT_S (the same
-#             command resumes it); INIT_FROM continues a checkpoint (issue 18 item 3)
+#             section 8), STEPS x BATCH, LOADER loader processes each caching at most
+#             LOADER_CACHE_MB of decoded episodes (12 x 4 GB on a 128 GB host; about 6 MB an
+#             episode), at most TRAIN_LIMIT_S (the same command resumes it); INIT_FROM continues a
+#             checkpoint (issue 18 item 3; e.g. assets/checkpoints/reference.npz)
 #   export -> $R/ladder.npz (float32: bfloat16 rounding cost 10 of 200 pick_cube episodes on the CPU;
 #             the analytic translator recorded as the eval mode)
 #   eval   -> the single-arm suite's TASKS items, EVAL_EPISODES each, one batch on EVAL_BACKEND
@@ -32,6 +34,7 @@ CONFIG=${CONFIG:-tiny}
 BATCH=${BATCH:-128}
 STEPS=${STEPS:-8000}
 LOADER=${LOADER:-12}
+LOADER_CACHE_MB=${LOADER_CACHE_MB:-4096}
 TRAIN_LIMIT_S=${TRAIN_LIMIT_S:-300}
 INIT_FROM=${INIT_FROM:-}
 TRAIN_ARGS=${TRAIN_ARGS:-}
@@ -42,7 +45,7 @@ PHASES=${*:-data train export eval}
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$R/jax_cache}
 mkdir -p "$R/logs"
-set | grep -E '^(R|DATA|TASKS|EPISODES|FIRST_PART|GEN_BACKEND|DEVICE_BATCH|WRITE_WORKERS|GEN_LIMIT_S|CONFIG|BATCH|STEPS|LOADER|TRAIN_LIMIT_S|INIT_FROM|TRAIN_ARGS|EVAL_EPISODES|EVAL_BACKEND|EVAL_LIMIT_S|PHASES)=' \
+set | grep -E '^(R|DATA|TASKS|EPISODES|FIRST_PART|GEN_BACKEND|DEVICE_BATCH|WRITE_WORKERS|GEN_LIMIT_S|CONFIG|BATCH|STEPS|LOADER|LOADER_CACHE_MB|TRAIN_LIMIT_S|INIT_FROM|TRAIN_ARGS|EVAL_EPISODES|EVAL_BACKEND|EVAL_LIMIT_S|PHASES)=' \
   > "$R/settings.txt"
 git log -1 --format=%H > "$R/commit.txt" 2>/dev/null || true
 say() { echo "[ladder $(date -u +%H:%M:%S)] $*" | tee -a "$R/ladder.log"; }
@@ -68,6 +71,7 @@ if has train; then
   say "train: stage 1, $CONFIG, $STEPS x $BATCH, $LOADER loader processes, at most $TRAIN_LIMIT_S s${INIT_FROM:+, from $INIT_FROM}"
   $PY -m ucag_jax.train --stage 1 --config "$CONFIG" --no-progress --no-tensorboard \
     data_root="$DATA" run_root="$R/train" batch_size="$BATCH" steps="$STEPS" data_workers="$LOADER" \
+    data.cache_mb="$LOADER_CACHE_MB" \
     grounding=False "ground_embodiments=('panda',)" eval_every=1000 log_every=50 ckpt_every=500 keep=2 \
     time_limit_s="$TRAIN_LIMIT_S" ${INIT_FROM:+init_from="$INIT_FROM"} $TRAIN_ARGS > "$R/logs/train.log" 2>&1
   rc=$?
