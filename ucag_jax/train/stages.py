@@ -288,12 +288,8 @@ _DATA_FREE = ("cache_episodes", "cache_mb")
 
 
 def _data_batches_depend_on(data: Any) -> Any:
-  """``data`` overrides (pairs or a mapping) without :data:`_DATA_FREE`."""
-  if isinstance(data, dict):
-    return {k: v for k, v in data.items() if k not in _DATA_FREE}
-  if isinstance(data, (list, tuple)):
-    return [kv for kv in data if not (isinstance(kv, (list, tuple)) and kv and kv[0] in _DATA_FREE)]
-  return data
+  """``data`` overrides (``[[field, value], ...]``, as saved) without :data:`_DATA_FREE`."""
+  return None if data is None else [kv for kv in data if kv[0] not in _DATA_FREE]
 
 
 def _settings_diff(path: str, cfg: TrainConfig) -> str:
