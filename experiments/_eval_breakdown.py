@@ -27,6 +27,7 @@ import numpy as np
 import _timing
 from ucag_jax import experts
 from ucag_jax import families
+from ucag_jax.data import generate
 from ucag_jax.eval import policies, rollout
 from ucag_jax.eval import reset as reset_lib
 from ucag_jax.policy import config, model
@@ -36,7 +37,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: What ``--gpu-defaults`` sets (one H100/H200 of a 16-core host, under ~8 min in one call).
 GPU_DEFAULTS = dict(backend="mjx", batches="4096,16384", config="base", size=64, c_batch=8, c_seconds=45.0,
                     budget_s=480.0)
-C_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+C_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false " if generate.cpu_fusion_flag_known() else "") + (
+    "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
 
 
 def add_args(ap):

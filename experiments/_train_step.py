@@ -27,7 +27,7 @@ def stage_step(cfg, stage: int, params):
     stage: 0-3 (:data:`ucag_jax.train.losses.STAGE_TRAINS`).
     params: the policy's parameters, real arrays or ``jax.ShapeDtypeStruct`` leaves.
   """
-  groups = losses.STAGE_TRAINS[stage]
+  groups = losses.trained_groups(stage, params)
   tx = BENCH_OPTIM.create(params, groups)
 
   def loss_fn(p, batch, key):

@@ -87,6 +87,10 @@ def _fmt(v):
   return ", ".join(f"{k}={v2}" for k, v2 in v.items()) or "(preset)"
 
 
+#: Variables the row processes get that this one's environment does not say (set by :func:`main`).
+_CHILD_ENV: dict = {}
+
+
 def _child(row: dict, cache_dir) -> dict:
   """Compile one row in a fresh Python process (no in-process XLA or autotuning state carried over)."""
   cmd = [sys.executable, os.path.abspath(__file__), "--row", json.dumps(row)]
@@ -94,6 +98,7 @@ def _child(row: dict, cache_dir) -> dict:
     cmd += ["--cache-dir", cache_dir]
   # Cold unless told: no cache the caller's environment (make, the recipe) may name.
   env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+  env.update(_CHILD_ENV)
   t0 = time.perf_counter()
   res = subprocess.run(cmd, capture_output=True, text=True, env=env)
   if res.returncode:
@@ -127,6 +132,11 @@ def main(argv=None):
                           r.get("steps", 0)), sys.stdout)
     return
 
+  # This process only names the device: it must not take the accelerator's memory (XLA preallocates
+  # 75 %) from the rows, whose GEMM autotuning then ran out of it on an H100. The rows get the
+  # caller's setting back.
+  _CHILD_ENV.update({"XLA_PYTHON_CLIENT_PREALLOCATE": os.environ.get("XLA_PYTHON_CLIENT_PREALLOCATE", "true")})
+  os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
   import jax  # noqa: PLC0415
 
   from ucag_jax.policy import config as pconfig  # noqa: PLC0415

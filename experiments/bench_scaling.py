@@ -34,7 +34,7 @@ from ucag_jax.train import loop, losses, optim, sharding
 def _fit_steps(cfg, stage: int, devices, global_batch: int, steps: int, timed: int):
   """Losses of ``steps`` steps (batch i = random_batch(seed=i)) and samples/s over ``timed`` more."""
   params = model_lib.init_policy(jax.random.PRNGKey(0), cfg)
-  groups = losses.STAGE_TRAINS[stage]
+  groups = losses.trained_groups(stage, params)
   tx = optim.OptimConfig(lr_backbone=1e-4, lr_action=1e-4, warmup_steps=2, total_steps=1000).create(params, groups)
   mesh = sharding.make_mesh(devices)
 

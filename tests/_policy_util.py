@@ -75,9 +75,13 @@ def random_batch(seed: int = 0, nan_masked: bool = False) -> schema.Batch:
   f["target_px"] = rng.uniform(0, 1, f["target_px"].shape).astype(np.float32)
   f["target_cam"] = rng.normal(0, 0.3, f["target_cam"].shape).astype(np.float32)
   f["target_mask"] = np.array([[True, False], [True, False], [False, False]])
+  f["goal_px"] = rng.uniform(0, 1, f["goal_px"].shape).astype(np.float32)
+  f["goal_cam"] = rng.normal(0, 0.3, f["goal_cam"].shape).astype(np.float32)
+  f["goal_mask"] = np.array([[True, True], [False, False], [True, False]])
   if nan_masked:
-    f["target_px"] = np.where(f["target_mask"][..., None], f["target_px"], np.nan).astype(np.float32)
-    f["target_cam"] = np.where(f["target_mask"][..., None], f["target_cam"], np.nan).astype(np.float32)
+    for k in ("target", "goal"):
+      f[f"{k}_px"] = np.where(f[f"{k}_mask"][..., None], f[f"{k}_px"], np.nan).astype(np.float32)
+      f[f"{k}_cam"] = np.where(f[f"{k}_mask"][..., None], f[f"{k}_cam"], np.nan).astype(np.float32)
     f["g"] = np.where(f["g_mask"], f["g"], np.nan).astype(np.float32)
     f["cmd"] = np.where(f["cmd_mask"], f["cmd"], np.nan).astype(np.float32)
     f["anchor_px"] = np.where(f["anchor_px_mask"][..., None], f["anchor_px"], np.nan).astype(np.float32)

@@ -15,6 +15,8 @@ episode anchors <= 2.0e-3 m, commands <= 2.2e-3 rad, proprio <= 2.5e-3,
 J <= 3.7e-3, T_base_cam <= 4e-3; < 1 % of pixels differ.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -111,9 +113,12 @@ def test_device_shards_equal_the_c_generators_and_load(tmp_path):
   jobs = generate.plan_jobs(("panda",), mix, 8, tasks=("pick_cube",))
   assert sorted((j.variant, j.episodes) for j in jobs) == [("", 2), ("noise", 1)]
   timings = {}
+  env_before = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
   stats = device_generate.generate_device(tmp_path / "dev", jobs, device_batch=8, image_size=S,
                                           progress=False, timings=timings, write_workers=1)
   assert {s["path"] for s in stats} == {"device"} and set(timings) == {"rollout", "render", "write"}
+  # The writers started with JAX on the CPU; this process's environment is as it was.
+  assert {k: os.environ.get(k) for k in env_before} == env_before
   for j in jobs:
     generate.run_job(j, tmp_path / "c", "c", S, {})
   dev, ref = store.open_dataset(tmp_path / "dev"), store.open_dataset(tmp_path / "c")

@@ -5,6 +5,7 @@ The generator's runs themselves (counts, resume, parallel parts) are tested in t
 
 import dataclasses
 import json
+import os
 
 import numpy as np
 import pytest
@@ -159,3 +160,15 @@ def test_first_part_numbers_shards_on_and_gives_new_seeds():
   assert not seeds_a & {j.seed(k) for j in b for k in range(50)}
   with pytest.raises(ValueError, match="first_part"):
     generate.plan_jobs(("panda",), 4, 2, ("pick_cube",), first_part=-1)
+
+
+def test_host_only_env_keeps_jax_off_the_accelerator():
+  """C generator processes beside a device process: JAX on the CPU, no preallocation, and the CPU
+  fusion-emitter flag only where this jaxlib's XLA still parses it (jaxlib 0.11 aborts on it)."""
+  env = generate.host_only_env()
+  assert env["JAX_PLATFORMS"] == "cpu" and env["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
+  import jaxlib
+  old = tuple(int(x) for x in jaxlib.__version__.split(".")[:2]) < (0, 11)
+  assert generate.cpu_fusion_flag_known() == old
+  assert ("--xla_cpu_use_fusion_emitters" in env["XLA_FLAGS"]) == (old or "--xla_cpu_use_fusion_emitters" in
+                                                                   os.environ.get("XLA_FLAGS", ""))

@@ -235,6 +235,28 @@ def test_loader_targets_are_the_named_objects_pixels():
     u2, v2 = np.floor(b2.target_px[0, 0] * S).astype(int)
     np.testing.assert_array_equal(b2.rgb[0, 0, v2, u2], b.rgb[0, 0, v, u])
     np.testing.assert_allclose(b2.target_cam, b.target_cam[:1])  # 3-D labels stay
+    np.testing.assert_array_equal(np.round((b2.goal_px[0, 0] - b.goal_px[0, 0]) * S).astype(int), d)
+
+
+def test_loader_goal_is_the_second_named_objects_pixels():
+  """stack_cubes names two cubes: ``goal_*`` is the lower one (named_objects[1]); one-object
+  tasks have no goal."""
+  import dataclasses
+  from ucag_jax.data import loader, views
+  env, state, ep = _reset_episode()
+  S = 64
+  cfg = loader.LoaderConfig(batch_size=1, n_views=2, image_size=S, min_length=2, view_aug_prob=0.0, shift_px=0,
+                            decision_prob=0.0, colour_jitter=0.0, paraphrase_prob=0.0)
+  b = loader.Loader(loader.index_episodes([ep], cfg), cfg).make_batch([(ep, 3)], np.random.default_rng(0))
+  assert len(ep.meta.named_objects) == 2 and b.goal_mask[0, 0]
+  ids = views.scene_renderer("panda", S).geom_ids(ep.qpos[3:4], ep.T_world_cam[3:4, 0], ep.K[3:4, 0])
+  u, v = np.floor(b.goal_px[0, 0] * S).astype(int)
+  m = env.model
+  assert m.body(m.geom_bodyid[ids[0, v, u]]).name == ep.meta.named_objects[1]
+  assert np.linalg.norm(b.goal_cam[0, 0] - b.target_cam[0, 0]) > 0.03  # two different cubes
+  one = dataclasses.replace(ep, meta=dataclasses.replace(ep.meta, named_objects=ep.meta.named_objects[:1]))
+  b1 = loader.Loader(loader.index_episodes([one], cfg), cfg).make_batch([(one, 3)], np.random.default_rng(0))
+  assert b1.target_mask[0, 0] and not b1.goal_mask.any() and not b1.goal_px.any()
 
 
 def test_decision_frames_are_drawn_and_weighted():

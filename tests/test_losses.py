@@ -118,6 +118,33 @@ def test_masked_targets_change_nothing(stage):
   jax.tree.map(np.testing.assert_array_equal, m0, m1)
 
 
+def test_goal_head_loss_is_the_second_objects_masked_l1():
+  """With ``goal_head``, stage 1 adds goal_weight · L_goal on the goal fields; masked goal entries
+  (NaN) change nothing; the goal head gets a gradient, and only the stages that train it list it."""
+  params = U.params(goal_head=True)
+  assert "goal_head" in params and "goal_head" not in U.params()
+  assert losses.trained_groups(2, params) == ("action_head",)
+  assert "goal_head" in losses.trained_groups(1, params) and "goal_head" not in losses.trained_groups(1, U.params())
+  batch = U.random_batch()
+  (loss, m), grads = U.jit_grad(1, goal_head=True)(params, U.as_jax(batch))
+  out = U.jit_apply(1, goal_head=True)(params, U.as_jax(batch))
+  gm = np.broadcast_to((batch.goal_mask & batch.view_mask)[..., None], batch.goal_px.shape[:2] + (5,))
+  tgt = np.concatenate([batch.goal_px, batch.goal_cam], -1)
+  goal = (_np_masked_l1(out["goal_pred"][..., :2], tgt[..., :2], gm[..., :2])
+          + _np_masked_l1(out["goal_pred"][..., 2:], tgt[..., 2:], gm[..., 2:]))
+  np.testing.assert_allclose(float(m["goal"]), goal, rtol=1e-5)
+  assert float(m["count_goal"]) == float((batch.goal_mask & batch.view_mask).sum())  # views with a label
+  want = (float(m["geo"]) + losses.DEFAULT_AUX_WEIGHT * float(m["aux"])
+          + losses.DEFAULT_GROUND_WEIGHT * float(m["ground"]) + losses.DEFAULT_GROUND_WEIGHT * goal)
+  np.testing.assert_allclose(float(loss), want, rtol=1e-5)
+  assert all(np.asarray(g).any() for g in jax.tree.leaves(grads["goal_head"]))
+  # The goal head reads the same view vectors as the grounding head, not a copy of it.
+  assert not np.allclose(out["goal_pred"], out["ground_pred"])
+  (l1, m1), g1 = U.jit_grad(1, goal_head=True)(params, U.as_jax(U.random_batch(nan_masked=True)))
+  assert float(l1) == float(loss) and float(m1["goal"]) == float(m["goal"])
+  jax.tree.map(np.testing.assert_array_equal, grads, g1)
+
+
 def test_invalid_samples_and_human_commands_are_ignored():
   base = U.random_batch()
   b = base.replace(sample_valid=np.array([True, True, False]))

@@ -134,12 +134,13 @@ def test_config_presets_and_errors():
 @pytest.mark.parametrize("overrides", [{}, {"prior": "analytic", "vlm_features": False},
                                        {"use_proprio": True, "proprio_dropout": 0.5},
                                        {"backbone": "vit"}, {"backbone": "vit", "use_proprio": True},
-                                       {"backbone": "vit", "text_layers": 0, "pos_emb": "sincos"}])
+                                       {"backbone": "vit", "text_layers": 0, "pos_emb": "sincos"},
+                                       {"goal_head": True}])
 def test_stage_output_shapes(overrides):
   cfg = U.tiny_cfg(**overrides)
   batch = U.random_batch()
   p = jax.eval_shape(lambda k: model.init_policy(k, cfg), jax.random.key(0))
-  assert set(p) == set(model.GROUPS)
+  assert set(p) == set(model.GROUPS) - ({"goal_head"} if not cfg.goal_head else set())
   bb = backbone_lib.get_backbone(cfg)
   feats = jax.eval_shape(lambda p, b: bb.apply(p["backbone"], cfg, backbone_lib.observation(b)), p, batch)
   N = cfg.seq_len if cfg.backbone == "vit" else cfg.n_views * (cfg.n_keypoints + 1) + 1
@@ -147,9 +148,10 @@ def test_stage_output_shapes(overrides):
   assert feats.query_feats.shape == (U.B, 30, cfg.width) and feats.token_view.shape == (N,)
   assert feats.view_feats.shape == (U.B, U.K, cfg.width)
   shapes = {"g_pred": (U.B, 30, 30), "cmd_pred": (U.B, 30, 80), "anchor_px_pred": (U.B, U.K, 2, 2, 2),
-            "ground_pred": (U.B, U.K, 5)}
-  runs = {0: ("ground_pred",), 1: ("g_pred", "anchor_px_pred", "ground_pred"), 2: ("cmd_pred",),
-          3: ("g_pred", "cmd_pred", "anchor_px_pred", "ground_pred")}
+            "ground_pred": (U.B, U.K, 5), "goal_pred": (U.B, U.K, 5)}
+  goal = ("goal_pred",) if cfg.goal_head else ()
+  runs = {0: ("ground_pred",), 1: ("g_pred", "anchor_px_pred", "ground_pred") + goal, 2: ("cmd_pred",),
+          3: ("g_pred", "cmd_pred", "anchor_px_pred", "ground_pred") + goal}
   for stage, present in runs.items():
     out = jax.eval_shape(lambda p, b: model.policy_apply(p, b, cfg, stage=stage), p, batch)
     for name, shape in shapes.items():
@@ -175,7 +177,7 @@ def test_predict_equals_stage3():
   params, batch = U.params(), U.random_batch()
   out = U.jit_apply(3)(params, U.as_jax(batch))
   for v in out.values():
-    assert np.isfinite(np.asarray(v)).all()
+    assert v is None or np.isfinite(np.asarray(v)).all()
   predict = U.fast_jit(functools.partial(model.predict, cfg=cfg))
   g, cmd = predict(params, rgb=batch.rgb, view_mask=batch.view_mask, text=batch.text, text_mask=batch.text_mask,
                    proprio=batch.proprio, proprio_mask=batch.proprio_mask, T_base_cam=batch.T_base_cam, J=batch.J,

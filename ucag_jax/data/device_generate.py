@@ -34,6 +34,7 @@ import collections
 import dataclasses
 import json
 import math
+import os
 import pathlib
 import sys
 import time
@@ -118,11 +119,16 @@ def generate_device(root, jobs: Sequence[shards_lib.Job], device_batch: int, ima
       stats.append(json.loads(shards_lib.stats_path(root, j.shard).read_text()))
     else:
       by_emb.setdefault(j.embodiment, []).append(j)
-  pool = None
+  pool, env_before = None, {}
   if int(write_workers) > 0 and by_emb:
     import concurrent.futures  # noqa: PLC0415
     import multiprocessing  # noqa: PLC0415
     ctx = multiprocessing.get_context("spawn")  # a fork of a process holding an accelerator is unsafe
+    # Writers start as shards need them and inherit the environment then: with JAX on the CPU and no
+    # preallocation, importing a module that makes a jnp constant does not reach for the accelerator
+    # this process holds (which failed with CUDA_ERROR_OUT_OF_MEMORY on an H100).
+    env_before = {k: os.environ.get(k) for k in _WRITER_ENV}
+    os.environ.update(_WRITER_ENV)
     pool = (concurrent.futures.ProcessPoolExecutor(int(write_workers), mp_context=ctx, initializer=_cpu_only), [],
             int(write_workers))
   try:
@@ -139,7 +145,16 @@ def generate_device(root, jobs: Sequence[shards_lib.Job], device_batch: int, ima
   finally:
     if pool is not None:
       pool[0].shutdown(wait=True)
+    for k, v in env_before.items():
+      if v is None:
+        os.environ.pop(k, None)
+      else:
+        os.environ[k] = v
   return stats
+
+
+#: The environment the writer processes start in (JAX on the CPU, no device memory taken).
+_WRITER_ENV = {"JAX_PLATFORMS": "cpu", "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
 
 
 _EXPERTS: dict = {}

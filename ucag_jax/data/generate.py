@@ -428,11 +428,22 @@ def start_part(root: str | os.PathLike, i: int, n: int, cli_args: list[str],
 def host_only_env() -> dict:
   """The variables of a C generator process beside a device process: JAX on the CPU (it would otherwise take
   the accelerator, and most of its memory, for its rendering), with XLA's CPU fusion emitters off (see
-  :mod:`ucag_jax.sim.envs`)."""
+  :mod:`ucag_jax.sim.envs`; only where this jaxlib's XLA still has the flag, :func:`cpu_fusion_flag_known`)."""
   flags = os.environ.get("XLA_FLAGS", "")
-  if "--xla_cpu_use_fusion_emitters" not in flags:
+  if "--xla_cpu_use_fusion_emitters" not in flags and cpu_fusion_flag_known():
     flags = (flags + " --xla_cpu_use_fusion_emitters=false").strip()
-  return {"JAX_PLATFORMS": "cpu", "XLA_FLAGS": flags}
+  return {"JAX_PLATFORMS": "cpu", "XLA_FLAGS": flags, "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+
+
+def cpu_fusion_flag_known() -> bool:
+  """Whether the installed jaxlib's XLA parses ``--xla_cpu_use_fusion_emitters`` (jaxlib < 0.11; a
+  newer XLA dropped the flag and aborts on it: "Unknown flag in XLA_FLAGS")."""
+  from importlib import metadata  # noqa: PLC0415
+  try:
+    major, minor = (int(x) for x in metadata.version("jaxlib").split(".")[:2])
+  except (metadata.PackageNotFoundError, ValueError):
+    return True
+  return (major, minor) < (0, 11)
 
 
 def wait_parts(procs: Sequence[tuple[subprocess.Popen, "str | os.PathLike"]]) -> None:

@@ -27,7 +27,8 @@ The paper's four stages (§2.2), in order:
 
 Grounding targets: for an episode that names its object
 (``EpisodeMeta.named_objects``) and keeps its states, the named object's
-pixel and camera-frame position at t in every view (``Batch.target_*``).
+pixel and camera-frame position at t in every view (``Batch.target_*``), and
+the same for its second named object, where the first goes (``Batch.goal_*``).
 
 Decision frames: the first ``decision_frames`` frames of an episode are where
 only vision and language can say where to go (later the arm's own motion
@@ -713,18 +714,21 @@ class Loader:
       out["anchor_px"][b, 0, 0] = (uv / meta.image_size).astype(np.float32)
       out["anchor_px_mask"][b, 0, 0] = np.isfinite(uv).all(-1) & arm_valid[0] & fv[t]
 
-    # Grounding target: the named object's centre at t (needs the state and the scene).
+    # Grounding targets: the named objects' centres at t (need the state and the scene): the
+    # first one (target_*) and the second, where the first goes (goal_*).
     named = tuple(getattr(meta, "named_objects", ()) or ())
     if named and ep.qpos is not None:
       scene = views_lib.scene_renderer(meta.embodiment, S).scene
-      if named[0] in scene.objects:
-        a = scene.static.object_qpos_adr[scene.objects.index(named[0])]
+      for name, prefix in zip(named[:2], ("target", "goal")):
+        if name not in scene.objects:
+          continue
+        a = scene.static.object_qpos_adr[scene.objects.index(name)]
         p_w = np.asarray(ep.qpos[t, a:a + 3], np.float64)
         p_cam, uvn, vis = grounding_lib.project(T_wc[0, :n_v], Ks[:n_v], p_w[None], meta.image_size)
         ok = vis[:, 0] & out["view_mask"][b, :n_v] & bool(fv[t])
-        out["target_px"][b, :n_v] = np.where(ok[:, None], uvn[:, 0], 0.0)
-        out["target_cam"][b, :n_v] = np.where(out["view_mask"][b, :n_v, None], p_cam[:, 0], 0.0)
-        out["target_mask"][b, :n_v] = ok
+        out[f"{prefix}_px"][b, :n_v] = np.where(ok[:, None], uvn[:, 0], 0.0)
+        out[f"{prefix}_cam"][b, :n_v] = np.where(out["view_mask"][b, :n_v, None], p_cam[:, 0], 0.0)
+        out[f"{prefix}_mask"][b, :n_v] = ok
 
     # Random shift of every view; the pixel labels move with it.
     if cfg.shift_px > 0:
@@ -733,7 +737,7 @@ class Loader:
       pad = np.pad(out["rgb"][b], ((0, 0), (m, m), (m, m), (0, 0)), mode="edge")
       out["rgb"][b] = pad[:, m - dy:m - dy + S, m - dx:m - dx + S]
       d_uv = np.array([dx, dy], np.float32) / S
-      for key, mkey in (("anchor_px", "anchor_px_mask"), ("target_px", "target_mask")):
+      for key, mkey in (("anchor_px", "anchor_px_mask"), ("target_px", "target_mask"), ("goal_px", "goal_mask")):
         uv = out[key][b] + d_uv
         inside = ((uv >= 0) & (uv <= 1)).all(-1)
         out[mkey][b] &= inside

@@ -271,6 +271,9 @@ class Batch:
       centre) in each view at t; target_cam ``(B, K, 3)`` float32 its position
       in that view's camera frame (m); target_mask ``(B, K)`` bool (False
       without a named object or state, behind the camera or outside the image).
+    goal_px, goal_cam, goal_mask: the same for the instruction's second named
+      object (``EpisodeMeta.named_objects[1]``: where the first one goes, e.g.
+      the plate or the lower cube); goal_mask False for tasks that name one.
     domain: ``(B,)`` int32 index into :data:`DOMAINS`.
     sample_valid: ``(B,)`` bool (False for padding samples).
     weight: ``(B,)`` float32 per-sample loss weight (decision frames weigh
@@ -299,6 +302,9 @@ class Batch:
   target_px: np.ndarray
   target_cam: np.ndarray
   target_mask: np.ndarray
+  goal_px: np.ndarray
+  goal_cam: np.ndarray
+  goal_mask: np.ndarray
   domain: np.ndarray
   sample_valid: np.ndarray
   weight: np.ndarray
@@ -320,7 +326,8 @@ def batch_shapes(batch_size: int, n_views: int, image_size: int, horizon: int = 
       "slot_mask": ((B, layout.COMMAND_DIM), b1), "hand_open": ((B, layout.COMMAND_DIM), f32),
       "hand_closed": ((B, layout.COMMAND_DIM), f32), "anchor_px": ((B, K, 2, 2, 2), f32),
       "anchor_px_mask": ((B, K, 2, 2), b1), "target_px": ((B, K, 2), f32), "target_cam": ((B, K, 3), f32),
-      "target_mask": ((B, K), b1), "domain": ((B,), np.dtype(np.int32)), "sample_valid": ((B,), b1),
+      "target_mask": ((B, K), b1), "goal_px": ((B, K, 2), f32), "goal_cam": ((B, K, 3), f32),
+      "goal_mask": ((B, K), b1), "domain": ((B,), np.dtype(np.int32)), "sample_valid": ((B,), b1),
       "weight": ((B,), f32),
   }
 

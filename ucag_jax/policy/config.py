@@ -78,6 +78,11 @@ class PolicyConfig:
       stage 3. Default False: the paper optimises both jointly, with the
       translator consuming the prediction (§3.4 Stage 3).
     aux_heads: attention heads of the auxiliary pixel head (divides ``width``).
+    goal_head: a second grounding head (``params["goal_head"]``, the same MLP on
+      the view vectors) localises the instruction's second named object, where
+      the first one goes (``Batch.goal_*``: the plate, the lower cube); an
+      auxiliary loss of stages 1 and 3 (``TrainConfig.goal_weight``) that makes
+      the view features encode the goal, not only the object to grasp.
     compute_dtype: "float32" or "bfloat16" (activations and weights at use;
       params stay float32).
     attention: "einsum" (masked softmax over float32 logits, any backend),
@@ -120,6 +125,7 @@ class PolicyConfig:
   vlm_features: bool = True
   stage3_stop_grad: bool = False
   aux_heads: int = 4
+  goal_head: bool = False
   compute_dtype: str = "float32"
   attention: str = "einsum"
   scan_layers: bool = True

@@ -1,15 +1,15 @@
 """The UCAG-P policy: backbone → motion head → translator, per training stage (paper §3.3–3.4).
 
 Params are ``{"backbone", "motion_head", "aux_head", "ground_head",
-"action_head"}``; the trainer's backbone group is the first four, the action
-group the last.
+"action_head"}``, plus ``"goal_head"`` with ``cfg.goal_head``; the trainer's
+backbone group is all but the last, the action group the last.
 
 Stages (``policy_apply(..., stage=s)``):
 
 0. grounding pre-training: backbone + grounding head on reset-only renders
    (:mod:`ucag_jax.data.grounding`): ``ground_pred``.
-1. backbone + motion head + aux pixel head + grounding head: ``g_pred``,
-   ``anchor_px_pred``, ``ground_pred``.
+1. backbone + motion head + aux pixel head + grounding head (+ goal head):
+   ``g_pred``, ``anchor_px_pred``, ``ground_pred`` (, ``goal_pred``).
 2. translator alone on the batch's ground-truth ``g`` (masked by ``g_mask``),
    ``state``, ``T_base_cam``, ``J``; no images and no pooled features (the
    pooled tokens are zeros and masked): ``cmd_pred``.
@@ -38,15 +38,16 @@ from ucag_jax.policy import nn
 from ucag_jax.policy.config import PolicyConfig
 
 #: Top-level parameter groups.
-GROUPS = ("backbone", "motion_head", "aux_head", "ground_head", "action_head")
+GROUPS = ("backbone", "motion_head", "aux_head", "ground_head", "goal_head", "action_head")
 #: What the trainer's two learning rates apply to.
-BACKBONE_GROUP = ("backbone", "motion_head", "aux_head", "ground_head")
+BACKBONE_GROUP = ("backbone", "motion_head", "aux_head", "ground_head", "goal_head")
 ACTION_GROUP = ("action_head",)
 STAGES = (0, 1, 2, 3)
 
 
 def init_policy(key, cfg: PolicyConfig) -> dict:
-  """All parameters (float32): ``{"backbone", "motion_head", "aux_head", "ground_head", "action_head"}``.
+  """All parameters (float32): ``{"backbone", "motion_head", "aux_head", "ground_head", "action_head"}``
+  and, with ``cfg.goal_head``, ``"goal_head"``.
 
   The three heads come from one random draw (``nn.materialize``), the
   backbone from its own ``init``; eager and jitted init give the same values.
@@ -56,6 +57,8 @@ def init_policy(key, cfg: PolicyConfig) -> dict:
   kb, kh = jax.random.split(key)
   head_spec = {"motion_head": heads.motion_head_spec(cfg, d), "aux_head": backbone_lib.aux_head_spec(cfg, d),
                "ground_head": backbone_lib.ground_head_spec(cfg, d), "action_head": heads.action_head_spec(cfg, d)}
+  if cfg.goal_head:
+    head_spec["goal_head"] = backbone_lib.ground_head_spec(cfg, d)
   return {"backbone": bb.init(kb, cfg), **nn.materialize(head_spec, kh)}
 
 
@@ -79,12 +82,13 @@ def policy_apply(params: dict, batch, cfg: PolicyConfig, *, stage: int, train: b
 
   Returns:
     ``{"g_pred": (B, H, 30) | None, "cmd_pred": (B, H, 80) | None,
-    "anchor_px_pred": (B, K, 2, 2, 2) | None, "ground_pred": (B, K, 5) | None}``,
-    float32; None where the stage does not run that part.
+    "anchor_px_pred": (B, K, 2, 2, 2) | None, "ground_pred": (B, K, 5) | None,
+    "goal_pred": (B, K, 5) | None}``, float32; None where the stage does not run that part
+    (``goal_pred``: also where ``params`` has no ``"goal_head"``).
   """
   _check_stage(stage)
   k_bb, k_act = (None, None) if key is None else jax.random.split(key)
-  out = {"g_pred": None, "cmd_pred": None, "anchor_px_pred": None, "ground_pred": None}
+  out = {"g_pred": None, "cmd_pred": None, "anchor_px_pred": None, "ground_pred": None, "goal_pred": None}
   if stage == 0:
     bb = backbone_lib.get_backbone(cfg)
     feats = bb.apply(params["backbone"], cfg, backbone_lib.observation(batch), train=train, key=k_bb)
@@ -102,6 +106,8 @@ def policy_apply(params: dict, batch, cfg: PolicyConfig, *, stage: int, train: b
   out["g_pred"] = heads.motion_head_apply(params["motion_head"], cfg, feats.query_feats)
   out["anchor_px_pred"] = backbone_lib.aux_head_apply(params["aux_head"], cfg, feats)
   out["ground_pred"] = backbone_lib.ground_head_apply(params["ground_head"], cfg, feats)
+  if "goal_head" in params:
+    out["goal_pred"] = backbone_lib.ground_head_apply(params["goal_head"], cfg, feats)
   if stage == 3:
     g_in = jax.lax.stop_gradient(out["g_pred"]) if cfg.stage3_stop_grad else out["g_pred"]
     out["cmd_pred"] = heads.action_head_apply(params["action_head"], cfg, g=g_in, g_mask=batch.g_mask,

@@ -12,11 +12,14 @@ episode's start; the paper's equations are the case w = 1). Masks used here
   without ``T``/``J`` no command can be learned anyway);
 * aux pixels: ``anchor_px_mask ∧ view_mask ∧ sample_valid``, both of u and v;
 * grounding: ``target_mask ∧ view_mask ∧ sample_valid``: (u, v) and the
-  camera-frame xyz of the named object, ``L_ground = L1(uv) + L1(xyz)``.
+  camera-frame xyz of the named object, ``L_ground = L1(uv) + L1(xyz)``;
+* goal (a policy with ``goal_head``): ``goal_mask ∧ view_mask ∧
+  sample_valid``, ``L_goal`` the same for the second named object.
 
 Stage 0: ``L_ground``; stage 1: ``L_geo + aux_weight·L_aux +
-ground_weight·L_ground``; stage 2: ``L_cmd``; stage 3: ``L_geo + λ_cmd L_cmd
-+ aux_weight·L_aux + ground_weight·L_ground``. Parameters a stage does not
+ground_weight·L_ground (+ goal_weight·L_goal)``; stage 2: ``L_cmd``; stage 3:
+``L_geo + λ_cmd L_cmd + aux_weight·L_aux + ground_weight·L_ground (+
+goal_weight·L_goal)``. Parameters a stage does not
 train (:data:`STAGE_TRAINS`) sit behind ``stop_gradient``, so their gradient
 is exactly zero.
 
@@ -39,10 +42,16 @@ from ucag_jax.policy.config import PolicyConfig
 #: Parameter groups each stage trains (the rest get exactly zero gradient).
 STAGE_TRAINS = {
     0: ("backbone", "ground_head"),
-    1: ("backbone", "motion_head", "aux_head", "ground_head"),
+    1: ("backbone", "motion_head", "aux_head", "ground_head", "goal_head"),
     2: ("action_head",),
-    3: ("backbone", "motion_head", "aux_head", "ground_head", "action_head"),
+    3: ("backbone", "motion_head", "aux_head", "ground_head", "goal_head", "action_head"),
 }
+
+
+def trained_groups(stage: int, params) -> tuple[str, ...]:
+  """The parameter groups of ``params`` that ``stage`` trains (:data:`STAGE_TRAINS`; an optional
+  group such as ``goal_head`` only where ``params`` has it)."""
+  return tuple(g for g in STAGE_TRAINS[stage] if g in params)
 DEFAULT_AUX_WEIGHT = 0.1
 DEFAULT_GROUND_WEIGHT = 0.5
 
@@ -80,33 +89,42 @@ def _per_group(prefix, pred, target, mask, metrics, domain_B, slices: dict):
 
 def loss_masks(batch) -> dict[str, jax.Array]:
   """The effective per-element masks: ``geo (B, H, 30)``, ``cmd (B, H, 80)``, ``aux (B, K, 2, 2, 2)``,
-  ``ground (B, K, 5)``."""
+  ``ground (B, K, 5)``, ``goal (B, K, 5)``."""
   sv = jnp.asarray(batch.sample_valid, bool)
-  ground = jnp.asarray(batch.target_mask, bool) & jnp.asarray(batch.view_mask, bool) & sv[:, None]
+  vm = jnp.asarray(batch.view_mask, bool) & sv[:, None]
+  ground = jnp.asarray(batch.target_mask, bool) & vm
+  goal = jnp.asarray(batch.goal_mask, bool) & vm
   geo = jnp.asarray(batch.g_mask, bool) & sv[:, None, None]
   cmd = (jnp.asarray(batch.cmd_mask, bool) & jnp.asarray(batch.slot_mask, bool)[:, None, :]
          & (jnp.asarray(batch.geo_valid, bool) & sv)[:, None, None])
   aux = (jnp.asarray(batch.anchor_px_mask, bool) & jnp.asarray(batch.view_mask, bool)[:, :, None, None]
          & sv[:, None, None, None])
   return {"geo": geo, "cmd": cmd, "aux": jnp.broadcast_to(aux[..., None], aux.shape + (2,)),
-          "ground": jnp.broadcast_to(ground[..., None], ground.shape + (5,))}
+          "ground": jnp.broadcast_to(ground[..., None], ground.shape + (5,)),
+          "goal": jnp.broadcast_to(goal[..., None], goal.shape + (5,))}
 
 
-def ground_loss(ground_pred_BxKx5: jax.Array, batch, mask_BxKx5: jax.Array) -> tuple[jax.Array, dict]:
-  """``L1(uv) + L1(xyz)`` of the named object (masked means) and metrics ``ground_px``,
-  ``ground_xyz``, ``count_ground``, ``ground_err_m`` (mean Euclidean error in view 0, m)."""
-  tgt = jnp.concatenate([jnp.asarray(batch.target_px, jnp.float32), jnp.asarray(batch.target_cam, jnp.float32)], -1)
+def ground_loss(ground_pred_BxKx5: jax.Array, batch, mask_BxKx5: jax.Array, prefix: str = "ground",
+                which: str = "target") -> tuple[jax.Array, dict]:
+  """``L1(uv) + L1(xyz)`` of a named object (masked means) and metrics ``<prefix>_px``,
+  ``<prefix>_xyz``, ``count_<prefix>``, ``<prefix>_err_m`` (mean Euclidean error in view 0, m).
+
+  ``which``: the batch fields compared against, ``"target"`` (``target_px``, ``target_cam``; the
+  object acted on) or ``"goal"`` (``goal_px``, ``goal_cam``; where it goes)."""
+  tgt = jnp.concatenate([jnp.asarray(getattr(batch, f"{which}_px"), jnp.float32),
+                         jnp.asarray(getattr(batch, f"{which}_cam"), jnp.float32)], -1)
   px, count = masked_l1(ground_pred_BxKx5[..., :2], tgt[..., :2], mask_BxKx5[..., :2])
   xyz, _ = masked_l1(ground_pred_BxKx5[..., 2:], tgt[..., 2:], mask_BxKx5[..., 2:])
   m0 = mask_BxKx5[:, 0, 0]
   d0 = jnp.sqrt(jnp.sum(jnp.square(jnp.where(m0[:, None], ground_pred_BxKx5[:, 0, 2:] - tgt[:, 0, 2:], 0.0)), -1))
   err_m = jnp.sum(jnp.where(m0, d0, 0.0)) / jnp.maximum(1.0, m0.sum())
-  return px + xyz, {"ground_px": px, "ground_xyz": xyz, "count_ground": count / 2.0, "ground_err_m": err_m}
+  return px + xyz, {f"{prefix}_px": px, f"{prefix}_xyz": xyz, f"count_{prefix}": count / 2.0,
+                    f"{prefix}_err_m": err_m}
 
 
 def stage_loss(params: dict, batch, cfg: PolicyConfig, stage: int, lambda_cmd: float = 1.0,
                aux_weight: float = DEFAULT_AUX_WEIGHT, ground_weight: float = DEFAULT_GROUND_WEIGHT,
-               key=None) -> tuple[jax.Array, dict]:
+               goal_weight: float = DEFAULT_GROUND_WEIGHT, key=None) -> tuple[jax.Array, dict]:
   """The stage's objective, for ``jax.value_and_grad(stage_loss, has_aux=True)``.
 
   Args:
@@ -117,6 +135,7 @@ def stage_loss(params: dict, batch, cfg: PolicyConfig, stage: int, lambda_cmd: f
     lambda_cmd: λ_cmd (stage 3).
     aux_weight: weight of the aux pixel loss (stages 1 and 3; 0 disables).
     ground_weight: weight of the grounding loss in stages 1 and 3 (stage 0: 1).
+    goal_weight: weight of the goal loss in stages 1 and 3 (params with ``goal_head``).
     key: PRNG key; given, the policy runs in train mode (dropout).
 
   Returns:
@@ -148,6 +167,10 @@ def stage_loss(params: dict, batch, cfg: PolicyConfig, stage: int, lambda_cmd: f
     ground, gm = ground_loss(out["ground_pred"], batch, masks["ground"])
     metrics.update(ground=ground, **gm)
     loss = loss + geo + aux_weight * aux + ground_weight * ground
+    if out["goal_pred"] is not None:
+      goal, gm = ground_loss(out["goal_pred"], batch, masks["goal"], prefix="goal", which="goal")
+      metrics.update(goal=goal, **gm)
+      loss = loss + goal_weight * goal
   if stage in (2, 3):
     u = jnp.asarray(batch.cmd, jnp.float32)
     cmd, metrics["count_cmd"] = masked_l1(out["cmd_pred"], u, masks["cmd"], w_B)

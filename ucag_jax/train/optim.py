@@ -44,7 +44,7 @@ LR_GROUPS = ("backbone", "action")
 FROZEN = "frozen"
 #: Top-level policy parameter key → learning-rate group.
 MODULE_GROUP = {"backbone": "backbone", "motion_head": "backbone", "aux_head": "backbone",
-                "ground_head": "backbone", "action_head": "action"}
+                "ground_head": "backbone", "goal_head": "backbone", "action_head": "action"}
 
 GroupFn = Callable[[str], str]
 

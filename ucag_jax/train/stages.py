@@ -114,7 +114,8 @@ class TrainConfig:
     config: policy preset (``"tiny"`` / ``"base"``).
     steps, lr_backbone, lr_action, warmup_steps, batch_size: see :data:`DEFAULTS`.
     weight_decay, end_lr, clip: optimiser (paper: end 5e-7, clip 1.0).
-    lambda_cmd, aux_weight, ground_weight: loss weights (``losses.stage_loss``).
+    lambda_cmd, aux_weight, ground_weight, goal_weight: loss weights (``losses.stage_loss``;
+      goal_weight acts on a policy with ``goal_head``).
     grounding: stage 1 starts from stage 0 (grounding pre-training); False:
       from a fresh init (the ablation).
     ground_embodiments, ground_layouts: stage 0's renders: embodiments, and
@@ -157,6 +158,7 @@ class TrainConfig:
   lambda_cmd: float = 1.0
   aux_weight: float = 0.1
   ground_weight: float = 0.5
+  goal_weight: float = 0.5
   grounding: bool = True
   ground_embodiments: tuple = ("panda", "aloha", "gr1")
   ground_layouts: int = 600
@@ -270,8 +272,12 @@ def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
 
 #: Fields that must match to resume an unfinished run (the rest may change).
 _RESUME_KEYS = ("stage", "config", "steps", "lr_backbone", "lr_action", "warmup_steps", "batch_size",
-                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "ground_weight", "grounding",
+                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "ground_weight", "goal_weight", "grounding",
                 "ground_embodiments", "ground_layouts", "init_from", "seed", "policy", "data", "data_root")
+
+
+#: Each setting's default: what a checkpoint written before the setting existed was trained with.
+_FIELD_DEFAULTS = {f.name: f.default for f in dataclasses.fields(TrainConfig) if f.default is not dataclasses.MISSING}
 
 
 def _say(msg: str) -> None:
@@ -296,6 +302,7 @@ def _settings_diff(path: str, cfg: TrainConfig) -> str:
   """``"steps: 4 -> 6, ..."`` for the resume-relevant settings that differ from ``path``'s ('' if none;
   the loader's cache sizes, :data:`_DATA_FREE`, may differ)."""
   saved, now = _saved(path), _norm(dataclasses.asdict(cfg))
+  saved = {**_norm(_FIELD_DEFAULTS), **saved}  # a setting added after the checkpoint was written: its default
   saved, now = ({**d, "data": _data_batches_depend_on(d.get("data"))} for d in (saved, now))
   return ", ".join(f"{k}: {saved.get(k)!r} -> {now.get(k)!r}" for k in _RESUME_KEYS if saved.get(k) != now.get(k))
 
@@ -417,7 +424,8 @@ def _loss_fn(cfg: TrainConfig, pcfg):
 
   def loss_fn(params, batch, key):
     return losses.stage_loss(params, batch, pcfg, c.stage, lambda_cmd=c.lambda_cmd,
-                             aux_weight=c.aux_weight, ground_weight=c.ground_weight, key=key)
+                             aux_weight=c.aux_weight, ground_weight=c.ground_weight,
+                             goal_weight=c.goal_weight, key=key)
 
   return loss_fn
 
@@ -539,7 +547,7 @@ def run_stage(cfg: TrainConfig, *, fresh: bool = False, progress: bool = True, t
     loader = loader_lib.Loader(root, c.loader_config(), seed=c.seed, history=history)
   if lineage is not None and c.init_from and partial is None and c.stage != 0:  # (a stage chain reuses its data)
     _warn_seen(lineage, loader.stats)
-  groups = losses.STAGE_TRAINS[c.stage]
+  groups = losses.trained_groups(c.stage, params)
   ocfg = c.optim_config()
   fcfg = loop.FitConfig(name=f"stage{c.stage}", steps=c.steps, run_root=c.run_root, log_every=c.log_every,
                         ckpt_every=c.ckpt_every, keep=c.keep, progress=progress, tensorboard=tensorboard,
