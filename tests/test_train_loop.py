@@ -457,3 +457,14 @@ def test_resume_ignores_only_the_loaders_cache_sizes(monkeypatch):
   other = stages.parse_overrides(base, ["data.colour_jitter=0.3"])
   assert "colour_jitter" in stages._settings_diff("ckpt", other)
   assert "steps" in stages._settings_diff("ckpt", stages.parse_overrides(base, ["steps=7"]))
+
+
+def test_resume_reads_a_setting_the_checkpoint_predates_as_its_default(monkeypatch):
+  """A checkpoint written before ``goal_weight`` existed was trained with its default: the run resumes
+  at the default and refuses another value."""
+  from ucag_jax.train import stages
+  base = stages.TrainConfig(stage=1)
+  old = {k: v for k, v in stages._norm(dataclasses.asdict(base)).items() if k != "goal_weight"}
+  monkeypatch.setattr(stages, "_saved", lambda path: old)
+  assert stages._settings_diff("ckpt", base) == ""
+  assert "goal_weight: 0.5 -> 1.0" in stages._settings_diff("ckpt", stages.parse_overrides(base, ["goal_weight=1.0"]))
