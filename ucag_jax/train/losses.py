@@ -52,6 +52,8 @@ def trained_groups(stage: int, params) -> tuple[str, ...]:
   """The parameter groups of ``params`` that ``stage`` trains (:data:`STAGE_TRAINS`; an optional
   group such as ``goal_head`` only where ``params`` has it)."""
   return tuple(g for g in STAGE_TRAINS[stage] if g in params)
+
+
 DEFAULT_AUX_WEIGHT = 0.1
 DEFAULT_GROUND_WEIGHT = 0.5
 
