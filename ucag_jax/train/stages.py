@@ -272,8 +272,9 @@ def parse_overrides(base: TrainConfig, items: Sequence[str]) -> TrainConfig:
 
 #: Fields that must match to resume an unfinished run (the rest may change).
 _RESUME_KEYS = ("stage", "config", "steps", "lr_backbone", "lr_action", "warmup_steps", "batch_size",
-                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "ground_weight", "goal_weight", "grounding",
-                "ground_embodiments", "ground_layouts", "init_from", "seed", "policy", "data", "data_root")
+                "weight_decay", "end_lr", "clip", "lambda_cmd", "aux_weight", "ground_weight", "goal_weight",
+                "grounding", "ground_embodiments", "ground_layouts", "init_from", "seed", "policy", "data",
+                "data_root")
 
 
 #: Each setting's default: what a checkpoint written before the setting existed was trained with.
