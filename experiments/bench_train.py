@@ -8,7 +8,14 @@ sample counted analytically (``ucag_jax.policy.model.flops_per_sample``:
 matmuls, 2 per multiply-add, training = 3x forward); model FLOP utilisation
 against the peak given with ``--peak-tflops`` (default: the device's dense
 bf16/fp32 peak where known, see ``PEAKS``). With ``--data ROOT`` the host
-loader's batch rate is measured too (the input pipeline must keep up).
+loader's batch rate is measured too (the input pipeline must keep up); with
+``--cache-mb 0,4096`` too, the in-process loader is timed at each cache bound
+both ways a sample can read a store episode: the frame it needs (the loader's
+path: the episode's light arrays cached, that frame's images read) and the
+whole episode, images included (the path before, the baseline). Cache 0 is a
+store far larger than the cache: every sample misses.
+
+    python experiments/bench_train.py --stages "" --data runs/data --batch 32 --cache-mb 0,4096
 
     python experiments/bench_train.py --configs tiny --batch 16              # CPU
     python experiments/bench_train.py --configs tiny,base --batch 128        # GPU
@@ -64,6 +71,8 @@ def main():
   ap.add_argument("--data", default=None, help="a store root: also time the host loader's batches/s")
   ap.add_argument("--workers", type=int, default=0,
                   help="with --data: also time ParallelLoader with this many worker processes")
+  ap.add_argument("--cache-mb", default=None, metavar="MB,...",
+                  help="with --data: time frame reads against whole-episode reads at these cache bounds")
   ap.add_argument("--json", default=None, help="also write the rows (and loader rates) to this JSON file")
   args = ap.parse_args()
   from ucag_jax import _jaxcache  # noqa: PLC0415
@@ -109,10 +118,39 @@ def main():
       loader_rates[name] = args.batch / dt
       print(f"host loader, {name} ({args.data}): {args.batch / dt:.1f} samples/s ({1e3 * dt:.0f} ms per batch "
             f"of {args.batch})", flush=True)
+  if args.data and args.cache_mb:
+    loader_rates["reads"] = compare_reads(args, lcfg)
   if args.json:
     import json
     with open(args.json, "w") as f:
       json.dump({"device": kind, "rows": rows, "loader_samples_s": loader_rates}, f, indent=1)
+
+def compare_reads(args, lcfg) -> list[dict]:
+  """In-process samples/s: one frame a sample vs whole episodes, at each ``--cache-mb`` bound."""
+  import dataclasses  # noqa: PLC0415
+  from ucag_jax.data import loader as loader_lib  # noqa: PLC0415
+  print("\n| cache MB | reads | samples/s | ms / sample | cache MB used | episodes cached |\n|---:|---|---:|---:|---:|---:|")
+  out = []
+  for mb in [float(x) for x in args.cache_mb.split(",")]:
+    cfg = dataclasses.replace(lcfg, cache_mb=mb)
+    for reads in ("frame", "whole episode"):
+      index = loader_lib.index_store(args.data, cfg)
+      if reads == "whole episode":
+        index.entries = [dataclasses.replace(e, read_light=None, read_rgb=None) for e in index.entries]
+      ld = loader_lib.Loader(index, cfg, seed=0)
+      ld.batch(0)
+      n = max(3, args.steps)
+      t0 = time.perf_counter()
+      for i in range(1, n + 1):
+        ld.batch(i)
+      dt = (time.perf_counter() - t0) / n
+      r = dict(cache_mb=mb, reads=reads, samples_s=args.batch / dt, ms_sample=1e3 * dt / args.batch,
+               cache_used_mb=ld._cache_bytes / 2**20, cached=len(ld._cache))
+      out.append(r)
+      print(f"| {mb:g} | {reads} | {r['samples_s']:.1f} | {r['ms_sample']:.2f} | {r['cache_used_mb']:.1f} | "
+            f"{r['cached']} |", flush=True)
+  return out
+
 
 if __name__ == "__main__":
   main()

@@ -350,3 +350,22 @@ def _alive(pid: int) -> bool:
       return f.read().split()[2] != "Z"  # a zombie has exited
   except FileNotFoundError:
     return False
+
+
+def test_store_loader_reads_one_frame_a_sample_and_gives_the_whole_episode_batches(mixture):
+  """A store episode is cached without its images and each sample reads its own frame's views; the
+  batches equal those of a loader over the same episodes read whole (augmentations on)."""
+  root, _ = mixture
+  cfg = loader.LoaderConfig(batch_size=8, n_views=2, image_size=S)
+  lazy = loader.Loader(str(root), cfg, seed=5)
+  ds = store.open_dataset(root)
+  whole = loader.Loader(loader.index_episodes([ds.read(e) for e in ds.episodes], cfg), cfg, seed=5)
+  assert lazy.n_episodes == whole.n_episodes
+  for step in (0, 3, 7):
+    a, b = lazy.batch(step), whole.batch(step)
+    for k, v in vars(a).items():
+      np.testing.assert_array_equal(v, getattr(b, k), err_msg=k)
+  cached = list(lazy._cache.values())
+  assert cached and all(ep.rgb is None and ep.depth_m is None for ep in cached)
+  full = sum(loader._nbytes(ep) for ep in whole._cache.values())
+  assert lazy._cache_bytes < 0.5 * full  # images are most of an episode's bytes

@@ -6,6 +6,7 @@ import logging
 
 import h5py
 import numpy as np
+import pytest
 
 from ucag_jax.data import loader, store
 
@@ -56,3 +57,36 @@ def test_invalid_content_is_excluded_named_counted_and_logged(tmp_path, caplog):
     a, b = fresh.batch(s), batches[s]
     for k in ("proprio", "cmd", "g", "rgb"):
       np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+
+
+def test_a_damaged_image_frame_excludes_its_episode(tmp_path, caplog):
+  """Only the frames a sample needs are read, so a damaged image chunk surfaces when its frame is drawn:
+  the episode is excluded, named and counted as any unreadable one, and the batches stay full."""
+  root = tmp_path / "ds"
+  store.write_shard(root, store.shard_name(0), [make_episode(T=12, seed=0)])
+  store.write_shard(root, store.shard_name(1), [make_episode(T=12, seed=1)])
+  path = root / store.shard_name(1)
+  with h5py.File(path, "r") as f:  # where frame 0's compressed rgb chunk sits in the file
+    info = f["episodes/00000/rgb"].id.get_chunk_info(0)
+    off, size = info.byte_offset, info.size
+  raw = bytearray(path.read_bytes())
+  raw[off + size // 2] ^= 0xFF  # one flipped byte: the chunk's Fletcher-32 fails its read
+  path.write_bytes(bytes(raw))
+  idx = json.loads((root / store.INDEX_FILE).read_text())
+  for s in idx["shards"]:
+    if s["file"] == path.name:
+      s["size"], s["sha256"] = path.stat().st_size, hashlib.sha256(raw).hexdigest()
+  (root / store.INDEX_FILE).write_text(json.dumps(idx))
+  ds = store.open_dataset(root)
+  ep1 = [e for e in ds.episodes if e.shard == path.name][0]
+  ds.read(ep1, images=False)  # the light arrays still read
+  with pytest.raises(store.StoreError, match=r"rgb\[0\]"):
+    ds.read_frame(ep1, 0)
+  cfg = loader.LoaderConfig(**{**PLAIN, "decision_prob": 1.0, "decision_frames": 1}, batch_size=8, n_views=2,
+                            image_size=16, colour_jitter=0.0)  # every draw is frame 0
+  ld = loader.Loader(str(root), cfg, seed=0)
+  with caplog.at_level(logging.WARNING, logger="ucag_jax.data.loader"):
+    batches = [ld.batch(s) for s in range(4)]
+  assert all(b.sample_valid.all() and b.view_mask.all() for b in batches)
+  assert ld.index.excluded["invalid_content"] == 1
+  assert "shard_00001" in ld.index.excluded_names["invalid_content"][0]

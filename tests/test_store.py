@@ -61,6 +61,15 @@ def test_optional_fields_absent_and_frame_slice(tmp_path):
   np.testing.assert_array_equal(part.proprio, full.proprio[3:8])
   np.testing.assert_array_equal(part.proprio_mask, full.proprio_mask)  # not time-indexed: whole
   assert ds.read(0, images=False).rgb is None
+  for t in (0, 4, 9):  # one frame's images, from that frame's chunks alone
+    np.testing.assert_array_equal(ds.read_frame(0, t), full.rgb[t])
+    np.testing.assert_array_equal(ds.read_frame(0, t, "depth_m"), full.depth_m[t])
+  with pytest.raises(store.StoreError, match="has no 'rgb'"):
+    ds.read_frame(1, 0)
+  with pytest.raises(ValueError, match="outside"):
+    ds.read_frame(0, 10)
+  with pytest.raises(ValueError, match="image field"):
+    ds.read_frame(0, 0, "proprio")
 
 
 def test_failed_write_leaves_nothing(tmp_path):

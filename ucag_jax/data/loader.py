@@ -106,8 +106,9 @@ class LoaderConfig:
     cache_episodes: episodes kept in memory (least recently used evicted).
     cache_mb: and at most this many megabytes of them (decoded arrays; the
       episode read last always stays), per loader process: a :class:`~ucag_jax.data.prefetch.ParallelLoader` worker
-      keeps its own cache, so ``workers * cache_mb`` bounds the total. A 64 px
-      two-view pick episode is about 6 MB decoded.
+      keeps its own cache, so ``workers * cache_mb`` bounds the total. A store
+      episode is cached without its images (a sample reads its frame's): a 64 px
+      two-view pick episode is about 0.6 MB so (6 MB with them).
     reindex_every: re-read the store every this many steps, so shards written
       while training runs join the mixture (:mod:`ucag_jax.data.growing`);
       0: never (the shards present when the loader starts are all it reads).
@@ -165,6 +166,13 @@ class IndexEntry:
   ``root``, ``shard`` and ``sha256`` name the store shard it is read from
   (empty for in-memory episodes); ``seed`` is its ``EpisodeMeta.seed`` (-1:
   unknown). They go into :attr:`Loader.stats` (what a checkpoint has seen).
+
+  ``read`` gives the whole episode. A store episode also has ``read_light``
+  (the episode without ``rgb`` / ``depth_m``, ~10 % of its decoded bytes) and,
+  when it has images, ``read_rgb(t)`` (frame ``t``'s ``(K, S, S, 3)`` views,
+  that frame's chunks only): the loader caches light episodes and reads one
+  frame a sample, so a store larger than the cache costs ~1 ms a sample, not a
+  whole episode's decode (~35 ms).
   """
 
   name: str
@@ -177,6 +185,8 @@ class IndexEntry:
   shard: str = ""
   sha256: str = ""
   seed: int = -1
+  read_light: Optional[Callable[[], schema.Episode]] = dataclasses.field(default=None, repr=False, compare=False)
+  read_rgb: Optional[Callable[[int], np.ndarray]] = dataclasses.field(default=None, repr=False, compare=False)
 
 
 @dataclasses.dataclass
@@ -287,7 +297,9 @@ def _index_shard(index: EpisodeIndex, ds, root: str, shard: str, cfg: LoaderConf
       continue
     index.entries.append(IndexEntry(name, entry.domain, entry.embodiment, entry.task, entry.length,
                                     read=functools.partial(ds.read, entry), root=root, shard=shard,
-                                    sha256=info.sha256, seed=int(entry.seed)))
+                                    sha256=info.sha256, seed=int(entry.seed),
+                                    read_light=functools.partial(ds.read, entry, images=False),
+                                    read_rgb=functools.partial(ds.read_frame, entry) if entry.has_rgb else None))
 
 
 # ---- stages 2-4: one sample -------------------------------------------------------------------
@@ -524,17 +536,27 @@ class Loader:
     return out
 
   def episode(self, i: int) -> schema.Episode:
-    """Episode ``i`` of the index (cached)."""
+    """Episode ``i`` of the index, as the cache holds it: a store episode without its images
+    (:attr:`IndexEntry.read_light`; :meth:`frame_rgb` reads a frame's), an in-memory one whole."""
     if i in self._cache:
       self._cache.move_to_end(i)
       return self._cache[i]
-    ep = self.index.entries[i].read()
+    e = self.index.entries[i]
+    ep = e.read_light() if e.read_light is not None else e.read()
     self._cache[i] = ep
     self._cache_bytes += _nbytes(ep)
     limit = self.cfg.cache_mb * 2**20
     while len(self._cache) > 1 and (len(self._cache) > self.cfg.cache_episodes or self._cache_bytes > limit):
       self._cache_bytes -= _nbytes(self._cache.popitem(last=False)[1])
     return ep
+
+  def frame_rgb(self, i: int, ep: schema.Episode, t: int) -> Optional[np.ndarray]:
+    """Frame ``t``'s stored views of episode ``i`` (``(K_ep, S_ep, S_ep, 3)`` uint8; ``ep`` is
+    :meth:`episode`'s), or None when it has none (the loader renders them from the state)."""
+    if ep.rgb is not None:
+      return ep.rgb[t]
+    e = self.index.entries[i]
+    return None if e.read_rgb is None else e.read_rgb(t)
 
   # ---- sampling ---------------------------------------------------------------------------------
   def draw(self, rng: np.random.Generator, n: int) -> list[tuple[int, int]]:
@@ -562,10 +584,12 @@ class Loader:
     mix = self._mixture_at(step)
     rng = np.random.default_rng([self.seed, step])
     picks = self._draw(mix, rng, self.cfg.batch_size)
-    return self.make_batch([self._readable(mix, i, t, step, b) for b, (i, t) in enumerate(picks)], rng)
+    return self._make_batch([self._readable(mix, i, t, step, b) for b, (i, t) in enumerate(picks)], rng)
 
-  def _readable(self, mix: _Mixture, i: int, t: int, step: int, b: int) -> tuple[schema.Episode, int]:
-    """Episode ``i`` at ``t``; if it cannot be read, it is excluded and sample ``b`` is redrawn.
+  def _readable(self, mix: _Mixture, i: int, t: int, step: int, b: int
+                ) -> tuple[schema.Episode, int, Optional[np.ndarray]]:
+    """Episode ``i`` at ``t`` with frame ``t``'s views; if it cannot be read, it is excluded and
+    sample ``b`` is redrawn.
 
     The redraws come from their own generator of ``(seed, step, b, attempt)``
     and skip excluded episodes without reading them, so the batch stays a pure
@@ -579,7 +603,9 @@ class Loader:
       if i in self.bad_episodes:
         continue
       try:
-        return self.episode(i), t
+        ep = self.episode(i)
+        t = int(np.clip(t, 0, ep.length - 1))
+        return ep, t, self.frame_rgb(i, ep, t)
       except (store.StoreError, schema.EpisodeError, OSError) as err:
         self._exclude(i, err, mix)
     raise RuntimeError(f"no readable episode in 1000 draws for sample {b} of step {step}:\n"
@@ -608,7 +634,15 @@ class Loader:
     return jax.device_put(b, sharding)
 
   def make_batch(self, samples: Sequence[tuple[schema.Episode, int]], rng: np.random.Generator) -> schema.Batch:
-    """Stages 2-4 for ``[(episode, t), ...]``; the batch is padded to ``batch_size`` with masked samples."""
+    """Stages 2-4 for ``[(episode, t), ...]`` (whole episodes); the batch is padded to ``batch_size``
+    with masked samples."""
+    return self._make_batch([(ep, int(np.clip(t, 0, ep.length - 1)),
+                              None if ep.rgb is None else ep.rgb[int(np.clip(t, 0, ep.length - 1))])
+                             for ep, t in samples], rng)
+
+  def _make_batch(self, samples: Sequence[tuple[schema.Episode, int, Optional[np.ndarray]]],
+                  rng: np.random.Generator) -> schema.Batch:
+    """:meth:`make_batch` for ``[(episode, t, frame t's views or None), ...]``."""
     cfg = self.cfg
     B, K, S, H = cfg.batch_size, cfg.n_views, cfg.image_size, cfg.horizon
     if len(samples) > B:
@@ -619,14 +653,15 @@ class Loader:
                R=np.tile(np.eye(3, dtype=np.float32), (B, W, 2, 1, 1)), grip=np.zeros((B, W, 2), np.float32),
                T=np.tile(np.eye(4, dtype=np.float32), (B, W, 1, 1)), sv=np.zeros((B, W), bool),
                ch=np.zeros((B, W, 2, 3), bool), av=np.zeros((B, 2), bool), cm=np.zeros(B, bool))
-    for b, (ep, t) in enumerate(samples):
-      self._sample(ep, t, rng, b, out, win)
+    for b, (ep, t, rgb_t) in enumerate(samples):
+      self._sample(ep, t, rgb_t, rng, b, out, win)
     g, gm = _motion_windows(win["p0"], win["p1"], win["R"], win["grip"], win["T"], win["sv"], win["ch"],
                             win["av"], win["cm"], horizon=H)
     out["g"], out["g_mask"] = np.asarray(g, np.float32), np.asarray(gm, bool)
     return schema.Batch(**out)
 
-  def _sample(self, ep: schema.Episode, t: int, rng: np.random.Generator, b: int, out: dict, win: dict) -> None:
+  def _sample(self, ep: schema.Episode, t: int, rgb_t: Optional[np.ndarray], rng: np.random.Generator, b: int,
+              out: dict, win: dict) -> None:
     cfg = self.cfg
     K, S, H, T = cfg.n_views, cfg.image_size, cfg.horizon, ep.length
     meta = ep.meta
@@ -654,7 +689,7 @@ class Loader:
     for k in range(n_v):
       if not vv[k]:
         continue
-      if (k == 0 and aug) or ep.rgb is None:
+      if (k == 0 and aug) or rgb_t is None:
         if ep.qpos is None:
           continue  # no image and no state to render it from: the slot stays masked
         rnd = views_lib.scene_renderer(meta.embodiment, S)
@@ -665,7 +700,7 @@ class Loader:
         rgb, _ = rnd.render(ep.qpos[t:t + 1], T_wc[0:1, k], K_S[None], mp, mq)
         out["rgb"][b, k] = rgb[0]
       else:
-        out["rgb"][b, k] = _resize(np.asarray(ep.rgb[t, k]), S)
+        out["rgb"][b, k] = _resize(np.asarray(rgb_t[k]), S)
       out["view_mask"][b, k] = True
     out["rgb"][b] = colour_jitter(rng, out["rgb"][b], cfg.colour_jitter)
 

@@ -93,6 +93,7 @@ _LOCK_FILE = ".index.lock"
 _SHARD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*\.h5$")
 _EPISODE_KEY = re.compile(r"^[0-9]+$")
 _IMAGE_FIELDS = ("rgb", "depth_m")
+_FRAME_LAYOUT = {"rgb": (np.uint8, (3,)), "depth_m": (np.float32, ())}  # dtype, dims after (K, S, S)
 _COMPRESS_MIN_BYTES = 1024
 _CHECKS = ("size", "hash", "full")
 
@@ -538,6 +539,27 @@ def _read_episode(path: pathlib.Path, entry: EpisodeEntry, frames: Optional[slic
     raise StoreError(str(err)) from None
 
 
+def _read_frame(path: pathlib.Path, entry: EpisodeEntry, field: str, t: int) -> np.ndarray:
+  where = f"{path.name} episode {entry.key} {field}[{t}]"
+  try:
+    with h5py.File(path, "r") as f:
+      g = f["episodes"][entry.key]
+      if field not in g:
+        raise StoreError(f"{where}: the episode has no {field!r}")
+      arr = np.asarray(g[field][t])
+  except StoreError:
+    raise
+  except Exception as err:
+    raise StoreError(f"{where}: unreadable ({type(err).__name__}: {err})") from None
+  dtype, tail = _FRAME_LAYOUT[field]
+  ok = (arr.ndim == 3 + len(tail) and arr.shape[0] == entry.n_views and arr.shape[1] == arr.shape[2]
+        and arr.shape[3:] == tail and arr.dtype == dtype)
+  if not ok:
+    raise StoreError(f"{where}: {arr.shape} {arr.dtype}; expected ({entry.n_views}, S, S{', 3' if tail else ''}) "
+                     f"{np.dtype(dtype)}")
+  return arr
+
+
 class Dataset:
   """An opened store: the usable episodes' index entries and a reader.
 
@@ -595,6 +617,33 @@ class Dataset:
     if frames is not None and len(range(*frames.indices(entry.length))) == 0:
       raise ValueError(f"frames {frames} selects no frame of {entry.id} (length {entry.length})")
     return _read_episode(self.root / entry.shard, entry, frames, images)
+
+  def read_frame(self, entry: Union[EpisodeEntry, str, int], t: int, field: str = "rgb") -> np.ndarray:
+    """One frame of an episode's image array, reading only that frame's chunk.
+
+    A training sample needs the images of one frame and the light arrays of the
+    whole window; ``read(entry, images=False)`` plus this reads about a tenth of
+    what a whole episode decodes (``rgb`` and ``depth_m`` are ~90 % of it).
+
+    Args:
+      entry: as in :meth:`read`.
+      t: the frame, ``0 <= t < length``.
+      field: ``"rgb"`` (``(n_views, S, S, 3)`` uint8) or ``"depth_m"`` (``(n_views, S, S)`` float32).
+
+    Returns:
+      the frame's array, with the shape and dtype :data:`~ucag_jax.data.schema.EPISODE_SHAPES` give it.
+
+    Raises:
+      StoreError: the episode has no such array, or the frame cannot be read or has the wrong shape.
+      ValueError: ``field`` is not an image field or ``t`` is out of range.
+    """
+    entry = self._entry(entry)
+    if field not in _IMAGE_FIELDS:
+      raise ValueError(f"read_frame reads an image field {_IMAGE_FIELDS}, got {field!r}; read() gives the others")
+    t = int(t)
+    if not 0 <= t < entry.length:
+      raise ValueError(f"frame {t} is outside {entry.id} (length {entry.length})")
+    return _read_frame(self.root / entry.shard, entry, field, t)
 
   def __iter__(self) -> Iterator[schema.Episode]:
     """Every readable episode; an unreadable one is skipped, warned about and recorded in the report."""
