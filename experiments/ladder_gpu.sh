@@ -76,7 +76,11 @@ if has train; then
     time_limit_s="$TRAIN_LIMIT_S" ${INIT_FROM:+init_from="$INIT_FROM"} $TRAIN_ARGS > "$R/logs/train.log" 2>&1
   rc=$?
   tail -n 4 "$R/logs/train.log"; cat "$R/train/stage1/heldout.csv" 2>/dev/null
-  if [[ $rc != 0 ]]; then say "train exited with $rc (3: time limit; rerun to resume)"; exit $rc; fi
+  if [[ $rc == 3 ]]; then
+    say "train: time limit reached; export and eval go on from its last checkpoint (rerun train to resume it)"
+  elif [[ $rc != 0 ]]; then
+    say "train exited with $rc"; exit $rc
+  fi
 fi
 
 if has export; then
