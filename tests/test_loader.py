@@ -369,3 +369,35 @@ def test_store_loader_reads_one_frame_a_sample_and_gives_the_whole_episode_batch
   assert cached and all(ep.rgb is None and ep.depth_m is None for ep in cached)
   full = sum(loader._nbytes(ep) for ep in whole._cache.values())
   assert lazy._cache_bytes < 0.5 * full  # images are most of an episode's bytes
+
+
+def test_background_randomisation_changes_only_table_floor_and_sky_pixels(mixture):
+  """``background_aug_prob``: the table and floor get new colours and a pattern in image space; every
+  other pixel and every label is the plain batch's; off (the default), the batch is the plain one."""
+  root, _ = mixture
+  plain = dict(PLAIN, colour_jitter=0.0, paraphrase_prob=0.0)
+  cfg = loader.LoaderConfig(**plain, batch_size=4, n_views=2, image_size=S)
+  aug = loader.Loader(str(root), dataclasses.replace(cfg, background_aug_prob=1.0), seed=2)
+  ref = loader.Loader(str(root), cfg, seed=2)
+  a, b = aug.batch(0), ref.batch(0)
+  for k, v in vars(b).items():
+    if k != "rgb":
+      np.testing.assert_array_equal(getattr(a, k), v, err_msg=k)
+  picks = ref.draw(np.random.default_rng([2, 0]), 4)
+  sim = [n for n, (i, _) in enumerate(picks) if ref.episode(i).qpos is not None]
+  assert sim, "the mixture has simulated episodes"
+  for n in sim:
+    i, t = picks[n]
+    ep = ref.episode(i)
+    t = min(t, ep.length - 1)
+    rnd = views_lib.scene_renderer(ep.meta.embodiment, S)
+    for k in range(2):
+      K = ep.K[t, k] * (S / ep.meta.image_size)
+      K[2, 2] = 1.0
+      ids = rnd.geom_ids(ep.qpos[t:t + 1], ep.T_world_cam[t, k:k + 1], K[None])[0]
+      bg = np.isin(ids, rnd.background_geom_ids)
+      changed = (a.rgb[n, k] != b.rgb[n, k]).any(-1)
+      assert not (changed & ~bg).any()  # the robot, the objects: untouched
+      assert changed[bg].mean() > 0.2  # the table and floor: most pixels changed
+  np.testing.assert_array_equal(loader.Loader(str(root), dataclasses.replace(cfg, background_aug_prob=0.0),
+                                              seed=2).batch(0).rgb, b.rgb)

@@ -595,7 +595,11 @@ def main(argv=None) -> int:
     stats, missing = on_disk(args.out, embs, mix, args.per_shard, args.scale, tasks, args.first_part)
     print(report(stats))
     if missing:
-      print(f"\n{len(missing)} shard(s) not complete on disk: {', '.join(missing)}")
+      by_job = collections.Counter(m.rsplit("__", 1)[0] for m in missing)
+      shown = ", ".join(missing[:8]) + (f", ... ({len(missing) - 8} more)" if len(missing) > 8 else "")
+      print(f"\n{len(missing)} shard(s) not complete on disk: {shown}\n  per task: "
+            + ", ".join(f"{k} {n}" for k, n in sorted(by_job.items()))
+            + "\n  (rerun the same command without --report to make them)")
     return 0
   part = None
   if args.part:

@@ -100,6 +100,10 @@ class LoaderConfig:
     view_aug_prob: probability that a simulated sample's view 0 is re-rendered
       from a re-sampled camera pose (labels recomputed).
     view_aug_shift_m, view_aug_rot_rad: per-axis bounds of that re-sampling.
+    background_aug_prob: probability that a simulated sample's views get new
+      table and floor colours and a pattern (:func:`~ucag_jax.data.views.randomise_background`,
+      the suite's background family in image space, severity ~ U[0, 1]); 0 = off,
+      and then no random number is drawn for it (batches as before it existed).
     shift_px: random-shift bound in pixels (0 = off).
     decision_frames, decision_prob, decision_weight: see the module docstring.
     include_failed: keep episodes whose ``meta.success`` is False.
@@ -127,6 +131,7 @@ class LoaderConfig:
   view_aug_prob: float = 0.25
   view_aug_shift_m: float = 0.03
   view_aug_rot_rad: float = 0.05
+  background_aug_prob: float = 0.0
   shift_px: int = 3
   decision_frames: int = 10
   decision_prob: float = 0.25
@@ -660,6 +665,24 @@ class Loader:
     out["g"], out["g_mask"] = np.asarray(g, np.float32), np.asarray(gm, bool)
     return schema.Batch(**out)
 
+  def _randomise_background(self, ep: schema.Episode, t: int, T_wc: np.ndarray, Ks: np.ndarray,
+                            rng: np.random.Generator, b: int, out: dict) -> None:
+    """Sample ``b``'s valid views with new table and floor colours and a pattern (one severity and one
+    set of colours for all its views: one scene), from geom ids rendered at frame ``t``'s state."""
+    S, meta = self.cfg.image_size, ep.meta
+    rnd = views_lib.scene_renderer(meta.embodiment, S)
+    severity = float(rng.uniform(0.0, 1.0))
+    seed = int(rng.integers(0, 2**63 - 1))  # one generator state per view: the same colours and pattern in each
+    mp = None if ep.mocap_pos is None else ep.mocap_pos[t:t + 1]
+    mq = None if ep.mocap_quat is None else ep.mocap_quat[t:t + 1]
+    geom_rgb = np.asarray(rnd.render_model.geom_rgba)[:, :3]
+    for k in np.flatnonzero(out["view_mask"][b]):
+      K_S = Ks[k] * (S / meta.image_size)
+      K_S[2, 2] = 1.0
+      ids = rnd.geom_ids(ep.qpos[t:t + 1], T_wc[0:1, k], K_S[None], mp, mq)[0]
+      out["rgb"][b, k] = views_lib.randomise_background(np.random.default_rng(seed), out["rgb"][b, k], ids,
+                                                        geom_rgb, rnd.background_geom_ids, severity)
+
   def _sample(self, ep: schema.Episode, t: int, rgb_t: Optional[np.ndarray], rng: np.random.Generator, b: int,
               out: dict, win: dict) -> None:
     cfg = self.cfg
@@ -702,6 +725,8 @@ class Loader:
       else:
         out["rgb"][b, k] = _resize(np.asarray(rgb_t[k]), S)
       out["view_mask"][b, k] = True
+    if cfg.background_aug_prob > 0 and ep.qpos is not None and rng.uniform() < cfg.background_aug_prob:
+      self._randomise_background(ep, t, T_wc, Ks, rng, b, out)
     out["rgb"][b] = colour_jitter(rng, out["rgb"][b], cfg.colour_jitter)
 
     # Language.

@@ -3,7 +3,8 @@
 Simulated episodes keep the state of every frame (``qpos`` plus the mocap
 poses of a moving camera), so any camera can be rendered afterwards with the
 same ray-cast renderer the environments use (:mod:`ucag_jax.sim.render`).
-Image augmentation: :func:`colour_jitter`. View augmentation re-samples the pose of a camera, renders the new view and
+Image augmentation: :func:`colour_jitter`, and :func:`randomise_background` (the table and
+floor recoloured and patterned, from the geom ids rendered at the frame's state). View augmentation re-samples the pose of a camera, renders the new view and
 recomputes every camera-frame label for it: since the labels are computed
 from world-frame anchors and ``T_world_cam`` (:func:`ucag_jax.anchors.motion_chunk`),
 replacing ``T_world_cam`` by the perturbed pose and ``T_base_cam`` by
@@ -22,6 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from ucag_jax.sim import perturb_image
 from ucag_jax.sim import render as render_lib
 
 
@@ -102,6 +104,13 @@ class SceneRenderer:
                      jnp.asarray(K, jnp.float32))
     return np.asarray(f.rgb), np.asarray(f.depth_m)
 
+  @functools.cached_property
+  def background_geom_ids(self) -> tuple[int, ...]:
+    """Ids of the floor and table geoms, plus -1 (pixels that hit nothing): what the suite's
+    background perturbation changes (:func:`ucag_jax.sim.perturb.geom_ids_by_prefix`)."""
+    from ucag_jax.sim import perturb  # noqa: PLC0415
+    return perturb.geom_ids_by_prefix(self.model, ("floor", "table")) + (-1,)
+
   def geom_ids(self, qpos: np.ndarray, T_world_cam: np.ndarray, K: np.ndarray,
                mocap_pos: np.ndarray | None = None, mocap_quat: np.ndarray | None = None) -> np.ndarray:
     """Geom-id images ``(N, S, S)`` int32 (-1 on a miss) for the same inputs as :meth:`render`."""
@@ -136,3 +145,39 @@ def colour_jitter(rng: np.random.Generator, rgb_KxSxSx3: np.ndarray, amount: flo
   x = x.mean((-3, -2, -1), keepdims=True) + c * (x - x.mean((-3, -2, -1), keepdims=True))  # contrast
   x = b * x  # brightness
   return np.clip(np.round(x * 255.0), 0, 255).astype(np.uint8)
+
+
+def randomise_background(rng: np.random.Generator, rgb_SxSx3: np.ndarray, geom_id_SxS: np.ndarray,
+                         geom_rgb_Gx3: np.ndarray, background_ids: tuple[int, ...], severity: float) -> np.ndarray:
+  """The suite's background family, in image space, for training: new table and floor colours and a pattern.
+
+  Each background geom ``g`` gets a colour ``c_g ~ U[0, 1]^3`` blended in with weight ``severity``
+  as :func:`ucag_jax.sim.perturb.perturb_background` blends it into the material: a pixel's shading
+  (its colour over the geom's material colour) is kept, so ``pixel <- pixel * ((1 - s) + s c_g / rgb_g)``.
+  Then :func:`ucag_jax.sim.perturb_image.pattern_background` lays a checker or stripes over every
+  background pixel (``-1``, nothing hit, included). Other pixels are unchanged.
+
+  Args:
+    rng: numpy generator (colours and the pattern's key).
+    rgb_SxSx3: uint8 view. geom_id_SxS: int32 geom ids of the same view (-1: no hit).
+    geom_rgb_Gx3: the renderer's material colours. background_ids: geoms (and -1) to change.
+    severity: in [0, 1].
+
+  Returns:
+    uint8 ``(S, S, 3)``.
+  """
+  G = geom_rgb_Gx3.shape[0]
+  ids = [g for g in background_ids if g >= 0]
+  gain_Gx3 = np.ones((G + 1, 3), np.float32)  # row G: pixels that hit nothing (pattern only)
+  c = rng.uniform(0.0, 1.0, (len(ids), 3)).astype(np.float32)
+  base = np.maximum(np.asarray(geom_rgb_Gx3, np.float32)[ids], 0.05)
+  gain_Gx3[ids] = (1.0 - severity) + severity * c / base
+  rows = np.where(geom_id_SxS >= 0, geom_id_SxS, G)
+  x = np.asarray(rgb_SxSx3, np.float32) * gain_Gx3[rows]
+  out = np.clip(np.round(x), 0, 255).astype(np.uint8)
+  key = jax.random.PRNGKey(int(rng.integers(0, 2**31 - 1)))
+  return np.asarray(_pattern(key, out, np.asarray(geom_id_SxS, np.int32), np.asarray(background_ids, np.int32),
+                             np.float32(severity)))
+
+
+_pattern = jax.jit(perturb_image.pattern_background)
