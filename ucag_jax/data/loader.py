@@ -641,9 +641,8 @@ class Loader:
   def make_batch(self, samples: Sequence[tuple[schema.Episode, int]], rng: np.random.Generator) -> schema.Batch:
     """Stages 2-4 for ``[(episode, t), ...]`` (whole episodes); the batch is padded to ``batch_size``
     with masked samples."""
-    return self._make_batch([(ep, int(np.clip(t, 0, ep.length - 1)),
-                              None if ep.rgb is None else ep.rgb[int(np.clip(t, 0, ep.length - 1))])
-                             for ep, t in samples], rng)
+    clipped = [(ep, int(np.clip(t, 0, ep.length - 1))) for ep, t in samples]
+    return self._make_batch([(ep, t, None if ep.rgb is None else ep.rgb[t]) for ep, t in clipped], rng)
 
   def _make_batch(self, samples: Sequence[tuple[schema.Episode, int, Optional[np.ndarray]]],
                   rng: np.random.Generator) -> schema.Batch:
