@@ -674,13 +674,12 @@ class Loader:
     seed = int(rng.integers(0, 2**63 - 1))  # one generator state per view: the same colours and pattern in each
     mp = None if ep.mocap_pos is None else ep.mocap_pos[t:t + 1]
     mq = None if ep.mocap_quat is None else ep.mocap_quat[t:t + 1]
-    geom_rgb = np.asarray(rnd.render_model.geom_rgba)[:, :3]
     for k in np.flatnonzero(out["view_mask"][b]):
       K_S = Ks[k] * (S / meta.image_size)
       K_S[2, 2] = 1.0
       ids = rnd.geom_ids(ep.qpos[t:t + 1], T_wc[0:1, k], K_S[None], mp, mq)[0]
       out["rgb"][b, k] = views_lib.randomise_background(np.random.default_rng(seed), out["rgb"][b, k], ids,
-                                                        geom_rgb, rnd.background_geom_ids, severity)
+                                                        rnd.geom_rgb, rnd.background_geom_ids, severity)
 
   def _sample(self, ep: schema.Episode, t: int, rgb_t: Optional[np.ndarray], rng: np.random.Generator, b: int,
               out: dict, win: dict) -> None:

@@ -105,6 +105,11 @@ class SceneRenderer:
     return np.asarray(f.rgb), np.asarray(f.depth_m)
 
   @functools.cached_property
+  def geom_rgb(self) -> np.ndarray:
+    """``(G, 3)`` float32 material colours of the render model (host copy, made once)."""
+    return np.asarray(self.render_model.geom_rgba, np.float32)[:, :3]
+
+  @functools.cached_property
   def background_geom_ids(self) -> tuple[int, ...]:
     """Ids of the floor and table geoms, plus -1 (pixels that hit nothing): what the suite's
     background perturbation changes (:func:`ucag_jax.sim.perturb.geom_ids_by_prefix`)."""
